@@ -1,0 +1,203 @@
+/* pprt: parallel progressive precomputed radiance transfer on OpenCL.
+ *
+ * Thread safety: every call is thread-safe. Calls that use one device are serialised on that
+ * device's lock (a bake holds it only while it enqueues work, so a level callback may call back
+ * into the library). Objects must not be mixed across devices.
+ *
+ * Ownership: every handle is reference counted. pprtNew* returns a handle with one reference;
+ * pprtRetain* adds one and pprtRelease* drops one. A child (scene, bake, transport, environment)
+ * retains its device, so handles may be released in any order. Release waits for work in flight.
+ * Pointers handed out by pprtGet* stay valid until the owning handle is released or changed.
+ *
+ * Errors: every fallible call returns a PPRTError; results come back through out-parameters, which
+ * are left untouched on failure. pprtGetLastErrorMessage(device) returns the calling thread's last
+ * message for that device (NULL device: the last failed device creation or load without a device).
+ *
+ * Layout of transport data: float32, [channel][vertex][cell], channels = 1 (grey albedo) or 3 (RGB).
+ * Cells are the direction cells of DESIGN §2: level r has 6*4^r cells, cell j's children at r+1 are
+ * 4j..4j+3, faces ordered as OpenEXR's cube map (+X, -X, +Y, -Y, +Z, -Z).
+ * C99; no OpenCL header is needed to include this file.
+ */
+#ifndef PPRT_PPRT_H
+#define PPRT_PPRT_H
+
+#include <stddef.h>
+#include <stdint.h>
+
+#include "pprt/pprt_version.h"
+
+#if defined(_WIN32)
+#define PPRT_API
+#else
+#define PPRT_API __attribute__((visibility("default")))
+#endif
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+/* OpenCL handle types, declared as cl.h declares them so both headers can be included. */
+struct _cl_command_queue;
+struct _cl_mem;
+
+typedef enum PPRTError {
+  PPRT_ERROR_NONE = 0,
+  PPRT_ERROR_UNKNOWN = 1,
+  PPRT_ERROR_INVALID_ARGUMENT = 2,
+  PPRT_ERROR_INVALID_OPERATION = 3,
+  PPRT_ERROR_OUT_OF_MEMORY = 4,
+  PPRT_ERROR_UNSUPPORTED_DEVICE = 5,
+  PPRT_ERROR_CANCELLED = 6,
+  PPRT_ERROR_IO = 7,
+  PPRT_ERROR_OPENCL = 8,
+  PPRT_ERROR_KERNEL_BUILD = 9, /* the message carries the build log */
+  PPRT_ERROR_EMBREE = 10
+} PPRTError;
+
+typedef struct PPRTDeviceImpl* PPRTDevice;
+typedef struct PPRTSceneImpl* PPRTScene;
+typedef struct PPRTEnvironmentImpl* PPRTEnvironment;
+typedef struct PPRTBakeImpl* PPRTBake;
+typedef struct PPRTTransportImpl* PPRTTransport;
+
+/* ---- version and errors ---------------------------------------------------------------- */
+
+/* PPRT_VERSION_MAJOR * 10000 + PPRT_VERSION_MINOR * 100 + PPRT_VERSION_PATCH of the library. */
+PPRT_API uint32_t pprtGetVersion(void);
+/* A static name for the code ("PPRT_ERROR_IO"). Never NULL. */
+PPRT_API const char* pprtGetErrorString(PPRTError code);
+/* The calling thread's last error message for this device; NULL device: for calls without one. */
+PPRT_API const char* pprtGetLastErrorMessage(PPRTDevice device);
+typedef void (*PPRTErrorCallback)(void* user, PPRTError code, const char* message);
+/* Called (on the failing thread) for every error raised by a call on this device. */
+PPRT_API PPRTError pprtSetDeviceErrorCallback(PPRTDevice device, PPRTErrorCallback callback, void* user);
+
+/* ---- device ---------------------------------------------------------------------------- */
+
+/* config: NULL or "key=value,..." with keys device (an index or a substring of the OpenCL device
+ * name; default: $PPRT_DEVICE, else the first PoCL CPU device), threads (Embree ray threads;
+ * 0 = all cores), verbose (0/1). */
+PPRT_API PPRTError pprtNewDevice(const char* config, PPRTDevice* device);
+/* Shares a caller's queue (retained), e.g. pyopencl's queue.int_ptr. */
+PPRT_API PPRTError pprtNewDeviceFromCLQueue(struct _cl_command_queue* queue, const char* config,
+                                            PPRTDevice* device);
+PPRT_API PPRTError pprtRetainDevice(PPRTDevice device);
+PPRT_API PPRTError pprtReleaseDevice(PPRTDevice device);
+/* name: "name" (OpenCL device name), "platform", "version". */
+PPRT_API PPRTError pprtGetDeviceString(PPRTDevice device, const char* name, const char** value);
+/* The device's queue, not retained: valid while the device lives. */
+PPRT_API PPRTError pprtGetDeviceCLQueue(PPRTDevice device, struct _cl_command_queue** queue);
+
+/* ---- scene ----------------------------------------------------------------------------- */
+
+/* PLY, OBJ, OFF or STL through OpenMesh. Output vertex i is input vertex i (PLY). */
+PPRT_API PPRTError pprtNewSceneFromFile(PPRTDevice device, const char* path, PPRTScene* scene);
+/* positions: 3*numVertices floats; triangles: 3*numTriangles indices; normals: NULL (area-weighted
+ * face normals are computed) or 3*numVertices floats. The arrays are copied. */
+PPRT_API PPRTError pprtNewSceneFromArrays(PPRTDevice device, const float* positions, size_t numVertices,
+                                          const uint32_t* triangles, size_t numTriangles,
+                                          const float* normals, PPRTScene* scene);
+PPRT_API PPRTError pprtRetainScene(PPRTScene scene);
+PPRT_API PPRTError pprtReleaseScene(PPRTScene scene);
+/* One albedo for every vertex (default 0.8 grey). Each component in [0, 1]. */
+PPRT_API PPRTError pprtSetSceneAlbedo(PPRTScene scene, float r, float g, float b);
+/* Per-vertex albedo: 3*vertices floats in [0, 1]. */
+PPRT_API PPRTError pprtSetSceneVertexAlbedo(PPRTScene scene, const float* rgb);
+/* name: "vertices", "triangles", "unreferenced_vertices", "degenerate_triangles". */
+PPRT_API PPRTError pprtGetSceneInt(PPRTScene scene, const char* name, int64_t* value);
+/* Copies 3*vertices floats: "positions", "normals" (the normals used), "albedo". */
+PPRT_API PPRTError pprtGetSceneFloats(PPRTScene scene, const char* name, float* values, size_t count);
+
+/* ---- bake ------------------------------------------------------------------------------ */
+
+/* Timings and sizes of one published level, in milliseconds from pprtExecuteBake's start. */
+typedef struct PPRTLevelInfo {
+  int level;
+  int cells;
+  int bounces;             /* IR bounces run */
+  int64_t raysTraced;      /* new rays traced for this level */
+  int64_t raysReused;      /* rays taken from the previous level */
+  double publishedMs;      /* time from the call to this publication */
+  double traceMs, dsMs, irMs;
+} PPRTLevelInfo;
+
+/* Called when a level's transport is ready (progressive bakes: every level; otherwise once).
+ * The transport is valid during the call; retain it to keep it. Return nonzero to continue,
+ * 0 to cancel the bake (pprtExecuteBake then returns PPRT_ERROR_CANCELLED). */
+typedef int (*PPRTLevelCallback)(void* user, PPRTTransport transport, const PPRTLevelInfo* info);
+/* Progress: stage is "trace", "ds", "ir"; done/total in that stage's units. Return 0 to cancel. */
+typedef int (*PPRTProgressCallback)(void* user, int level, const char* stage, double done, double total);
+
+PPRT_API PPRTError pprtNewBake(PPRTScene scene, PPRTBake* bake);
+PPRT_API PPRTError pprtRetainBake(PPRTBake bake);
+PPRT_API PPRTError pprtReleaseBake(PPRTBake bake);
+/* Integer options (CLI flag = name with '-'):
+ *   level (4): final level r, 6*4^r cells;  bounces (8): IR bounce cap;
+ *   progressive (0): compute every level 0..level and publish each;
+ *   overlap (1): trace level r+1 while the device runs IR of level r (progressive only);
+ *   skip_horizon (1), skip_grey (1), skip_unoccluded (1), adaptive (1), reuse_rays (1):
+ *     switch the skips off for measurement;
+ *   threads (0): ray-tracing threads, 0 = the device's setting. */
+PPRT_API PPRTError pprtSetBakeInt(PPRTBake bake, const char* name, int64_t value);
+/* Float options: threshold (1e-3): stop when a bounce adds less than this fraction of the energy;
+ *   max_memory (0 = 80% of physical memory): bytes the bake may use. */
+PPRT_API PPRTError pprtSetBakeFloat(PPRTBake bake, const char* name, double value);
+PPRT_API PPRTError pprtSetBakeLevelCallback(PPRTBake bake, PPRTLevelCallback callback, void* user);
+PPRT_API PPRTError pprtSetBakeProgressCallback(PPRTBake bake, PPRTProgressCallback callback, void* user);
+PPRT_API PPRTError pprtCommitBake(PPRTBake bake);
+/* Runs the bake; *transport receives the final level (one new reference). */
+PPRT_API PPRTError pprtExecuteBake(PPRTBake bake, PPRTTransport* transport);
+/* A JSON report of the last execution (rays, occlusion, bounces, energies, timings, memory, skips).
+ * Valid until the next execute or release. */
+PPRT_API PPRTError pprtGetBakeReport(PPRTBake bake, const char** json);
+
+/* ---- transport ------------------------------------------------------------------------- */
+
+PPRT_API PPRTError pprtRetainTransport(PPRTTransport transport);
+PPRT_API PPRTError pprtReleaseTransport(PPRTTransport transport);
+/* name: "vertices", "cells", "level", "channels", "bounces", "triangles". */
+PPRT_API PPRTError pprtGetTransportInt(PPRTTransport transport, const char* name, int64_t* value);
+/* Copies the transport to host memory: channels*vertices*cells floats. */
+PPRT_API PPRTError pprtReadTransport(PPRTTransport transport, float* values, size_t count);
+/* The device buffer holding the transport (layout as above), not retained. */
+PPRT_API PPRTError pprtGetTransportCLBuffer(PPRTTransport transport, struct _cl_mem** buffer);
+/* .pprt file (DESIGN §5), written atomically; it also stores the geometry for relighting. */
+PPRT_API PPRTError pprtSaveTransport(PPRTTransport transport, const char* path);
+PPRT_API PPRTError pprtLoadTransport(PPRTDevice device, const char* path, PPRTTransport* transport);
+/* Copies 3*vertices floats ("positions", "normals") or 3*triangles indices via pprtGetTransportTriangles. */
+PPRT_API PPRTError pprtGetTransportFloats(PPRTTransport transport, const char* name, float* values, size_t count);
+PPRT_API PPRTError pprtGetTransportTriangles(PPRTTransport transport, uint32_t* indices, size_t count);
+
+/* ---- environment ----------------------------------------------------------------------- */
+
+/* spec: a file (.exr, .hdr, .pfm) or "constant:R,G,B". The file is read on commit. */
+PPRT_API PPRTError pprtNewEnvironment(PPRTDevice device, const char* spec, PPRTEnvironment* env);
+PPRT_API PPRTError pprtRetainEnvironment(PPRTEnvironment env);
+PPRT_API PPRTError pprtReleaseEnvironment(PPRTEnvironment env);
+/* String options: layout = auto|latlong|cube|cross|probe. */
+PPRT_API PPRTError pprtSetEnvironmentString(PPRTEnvironment env, const char* name, const char* value);
+/* Float options: rotate (degrees about +Y), scale (radiance factor). */
+PPRT_API PPRTError pprtSetEnvironmentFloat(PPRTEnvironment env, const char* name, double value);
+PPRT_API PPRTError pprtCommitEnvironment(PPRTEnvironment env);
+/* name: "layout" (the layout used), "path". */
+PPRT_API PPRTError pprtGetEnvironmentString(PPRTEnvironment env, const char* name, const char** value);
+/* Mean radiance over each level-r cell: 3*cells floats, [cell][rgb]. */
+PPRT_API PPRTError pprtProjectEnvironment(PPRTEnvironment env, int level, float* rgb, size_t count);
+
+/* ---- relight --------------------------------------------------------------------------- */
+
+/* radiance[3*v + c] = sum_j T[c'][v][j] * L_j[c] (c' = 0 for a grey transport). Host output. */
+PPRT_API PPRTError pprtRelight(PPRTTransport transport, PPRTEnvironment env, float* rgb, size_t count);
+/* On the device: light is 3*cells floats ([cell][rgb]) at byte offset lightOffset, out receives
+ * 3*vertices floats at outOffset. queue must be the device's queue (or NULL for it); the call
+ * enqueues and returns without waiting. */
+PPRT_API PPRTError pprtRelightCL(PPRTTransport transport, struct _cl_mem* light, size_t lightOffset,
+                                 struct _cl_mem* out, size_t outOffset, struct _cl_command_queue* queue);
+/* PLY of DESIGN §5: geometry, float red green blue (radiance), nx ny nz. Atomic write. */
+PPRT_API PPRTError pprtSaveRadiancePLY(PPRTTransport transport, const float* rgb, size_t count, const char* path);
+
+#ifdef __cplusplus
+}
+#endif
+
+#endif /* PPRT_PPRT_H */

@@ -1,0 +1,54 @@
+# The core library, one static module per stage (so each stage and its tests build on their own),
+# combined into the shared library libpprt. The MPI cluster layer (lib/cluster) is its own target.
+function(pprt_module name)
+  cmake_parse_arguments(M "" "" "DIRS;LINKS;EXTRA" ${ARGN})
+  set(globs "")
+  foreach(d ${M_DIRS})
+    list(APPEND globs ${CMAKE_CURRENT_SOURCE_DIR}/${d}/*.cpp)
+  endforeach()
+  file(GLOB srcs CONFIGURE_DEPENDS ${globs})
+  add_library(${name} STATIC ${srcs} ${M_EXTRA})
+  target_include_directories(${name} PUBLIC
+    $<BUILD_INTERFACE:${CMAKE_SOURCE_DIR}/lib>
+    $<BUILD_INTERFACE:${CMAKE_SOURCE_DIR}/include>
+    $<BUILD_INTERFACE:${CMAKE_BINARY_DIR}/include>
+    $<BUILD_INTERFACE:${CMAKE_SOURCE_DIR}/kernels>)
+  target_compile_options(${name} PRIVATE ${PPRT_WARNINGS})
+  target_compile_definitions(${name} PUBLIC CL_TARGET_OPENCL_VERSION=120
+    PPRT_SOURCE_KERNEL_DIR="${CMAKE_SOURCE_DIR}/kernels")
+  target_link_libraries(${name} PUBLIC ${M_LINKS})
+  set_target_properties(${name} PROPERTIES CXX_VISIBILITY_PRESET hidden VISIBILITY_INLINES_HIDDEN ON)
+endfunction()
+
+pprt_module(pprt_base DIRS core LINKS Threads::Threads nlohmann_json::nlohmann_json)
+pprt_module(pprt_sphere DIRS sphere LINKS pprt_base)
+pprt_module(pprt_scene DIRS scene LINKS pprt_base OpenMeshCore)
+pprt_module(pprt_envmap DIRS envmap LINKS pprt_sphere OpenEXR::OpenEXR PkgConfig::STB)
+pprt_module(pprt_io DIRS io LINKS pprt_base ZLIB::ZLIB)
+pprt_module(pprt_engine DIRS visibility transport progressive render reference api
+  EXTRA ${PPRT_EMBEDDED_CPP}
+  LINKS pprt_sphere pprt_scene pprt_envmap pprt_io OpenCL::OpenCL embree PkgConfig::STB)
+
+# Everything, for tests and internal tools.
+add_library(pprt_core INTERFACE)
+target_link_libraries(pprt_core INTERFACE pprt_engine)
+
+# The public shared library: only pprt* symbols are exported (linker version script).
+add_library(pprt SHARED api/export.c)
+target_link_libraries(pprt PRIVATE -Wl,--whole-archive pprt_engine -Wl,--no-whole-archive pprt_engine)
+target_link_options(pprt PRIVATE -Wl,--version-script=${CMAKE_CURRENT_SOURCE_DIR}/pprt.map)
+target_include_directories(pprt PUBLIC
+  $<BUILD_INTERFACE:${CMAKE_SOURCE_DIR}/include>
+  $<BUILD_INTERFACE:${CMAKE_BINARY_DIR}/include>
+  $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
+set_target_properties(pprt PROPERTIES VERSION ${PROJECT_VERSION} SOVERSION ${PROJECT_VERSION_MAJOR}
+  LINK_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/pprt.map)
+install(TARGETS pprt EXPORT pprtTargets
+  LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR}
+  ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}
+  RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR}
+  INCLUDES DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+
+if(PPRT_BUILD_CLUSTER AND EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/cluster/CMakeLists.txt)
+  add_subdirectory(cluster)
+endif()

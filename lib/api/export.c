@@ -1,0 +1,2 @@
+/* The shared library's own translation unit; every symbol comes from pprt_core (whole archive). */
+#include "pprt/pprt.h"

@@ -1,0 +1,42 @@
+// The .pprt transport file (DESIGN §5) and the radiance PLY. Every writer writes to a temporary name
+// in the target's folder, fsyncs and renames, so a crash never leaves a torn file under the name.
+#pragma once
+#include <cstdint>
+#include <functional>
+#include <string>
+#include <vector>
+
+namespace pprt {
+
+// Everything a .pprt file holds.
+struct TransportFile {
+  uint32_t vertexCount = 0;
+  uint32_t level = 0;
+  uint32_t cellCount = 0;
+  uint32_t channels = 1;      // 1 (grey) or 3
+  uint32_t bounces = 0;       // IR bounces run
+  std::vector<float> transport;   // channels * vertexCount * cellCount, [channel][vertex][cell]
+  std::vector<float> positions;   // 3 * vertexCount
+  std::vector<float> normals;     // 3 * vertexCount
+  std::vector<uint32_t> triangles;// 3 * triangleCount
+  std::string report;             // the bake's JSON report (may be empty)
+};
+
+// Format: header {magic "PPRT\0\r\n\x1a", u32 version = 1, u32 header bytes, vertexCount, level,
+// cellCount, channels, dtype (0 = float32), bounces, triangleCount, block count, header CRC32}, then
+// blocks {u32 tag, u64 raw bytes, u64 compressed bytes, u32 CRC32 of raw data, zlib data}. Big
+// sections are split into blocks of at most 64 MiB raw. All integers little-endian.
+void writeTransportFile(const std::string& path, const TransportFile& file);
+// Throws pprt::Error(PPRT_ERROR_IO) naming the file and the problem: missing, wrong magic,
+// unsupported version, bad header, bad checksum, truncated, sizes that do not match.
+TransportFile readTransportFile(const std::string& path);
+
+// Radiance PLY (binary little-endian): vertex x y z, red green blue, nx ny nz (all float), faces.
+void writeRadiancePly(const std::string& path, const std::vector<float>& positions,
+                      const std::vector<float>& normals, const std::vector<uint32_t>& triangles,
+                      const std::vector<float>& rgb);
+
+// Atomic write helper: calls write(tmpPath), then renames to path; removes the temporary on error.
+void writeAtomically(const std::string& path, const std::function<void(const std::string& tmpPath)>& write);
+
+} // namespace pprt
