@@ -1,0 +1,225 @@
+// Direction cells, their nested samples and the clipped-cosine integral (DESIGN §2, cells.h).
+#include "sphere/cells.h"
+
+#include <array>
+#include <cmath>
+#include <memory>
+#include <mutex>
+#include <string>
+
+#include "pprt_shared.h"
+
+namespace pprt {
+
+Vec3 faceDirection(int face, double a, double b) {
+  switch (face) {
+    case 0: return {1, -b, a};     // +X
+    case 1: return {-1, -b, -a};   // -X
+    case 2: return {a, 1, -b};     // +Y
+    case 3: return {a, -1, b};     // -Y
+    case 4: return {-a, -b, 1};    // +Z
+    case 5: return {a, -b, -1};    // -Z
+    default: fail(PPRT_ERROR_INVALID_ARGUMENT, "faceDirection: face " + std::to_string(face) + " is not in 0..5");
+  }
+}
+
+void directionToFace(const Vec3& d, int* face, double* a, double* b) {
+  const double ax = std::fabs(d.x), ay = std::fabs(d.y), az = std::fabs(d.z);
+  // Ties (cube edges and corners) go to X before Y before Z, as OpenEXR's CubeMap does; either
+  // choice gives a == +-1 or b == +-1 on that face, so the cells agree.
+  if (ax >= ay && ax >= az && ax > 0) {
+    // d = |x| (1, -b, a) on +X, |x| (-1, -b, -a) on -X.
+    *face = d.x > 0 ? 0 : 1;
+    *a = (d.x > 0 ? d.z : -d.z) / ax;
+    *b = -d.y / ax;
+  } else if (ay >= az && ay > 0) {
+    // d = |y| (a, 1, -b) on +Y, |y| (a, -1, b) on -Y.
+    *face = d.y > 0 ? 2 : 3;
+    *a = d.x / ay;
+    *b = (d.y > 0 ? -d.z : d.z) / ay;
+  } else if (az > 0) {
+    // d = |z| (-a, -b, 1) on +Z, |z| (a, -b, -1) on -Z.
+    *face = d.z > 0 ? 4 : 5;
+    *a = (d.z > 0 ? -d.x : d.x) / az;
+    *b = -d.y / az;
+  } else {
+    fail(PPRT_ERROR_INVALID_ARGUMENT, "directionToFace: zero or NaN direction");
+  }
+}
+
+namespace {
+
+// Spreads the low 16 bits of x to the even bit positions.
+uint32_t spreadBits(uint32_t x) {
+  x &= 0x0000FFFFu;
+  x = (x | (x << 8)) & 0x00FF00FFu;
+  x = (x | (x << 4)) & 0x0F0F0F0Fu;
+  x = (x | (x << 2)) & 0x33333333u;
+  x = (x | (x << 1)) & 0x55555555u;
+  return x;
+}
+
+uint32_t compactBits(uint32_t x) {
+  x &= 0x55555555u;
+  x = (x | (x >> 1)) & 0x33333333u;
+  x = (x | (x >> 2)) & 0x0F0F0F0Fu;
+  x = (x | (x >> 4)) & 0x00FF00FFu;
+  x = (x | (x >> 8)) & 0x0000FFFFu;
+  return x;
+}
+
+void checkLevel(int level, const char* who) {
+  if (level < 0 || level > kMaxLevel)
+    fail(PPRT_ERROR_INVALID_ARGUMENT, std::string(who) + ": level " + std::to_string(level) + " is not in 0.." +
+                                          std::to_string(kMaxLevel));
+}
+
+// Cell coordinate of a face coordinate a in [-1, 1] at n cells per side; clamped so that a == 1 (and
+// rounding just past it) stays on the face.
+uint32_t faceCoordToCell(double a, uint32_t n) {
+  double f = std::floor((a + 1.0) * 0.5 * double(n));
+  if (!(f >= 0)) f = 0;  // also catches NaN
+  if (f > double(n - 1)) f = double(n - 1);
+  return uint32_t(f);
+}
+
+// Solid angle of the face-plane rectangle [0, a] x [0, b] seen from the cube centre (signed).
+double rectangleSolidAngle(double a, double b) { return std::atan(a * b / std::sqrt(1.0 + a * a + b * b)); }
+
+uint32_t reverseBits(uint32_t x) {
+  x = ((x >> 1) & 0x55555555u) | ((x & 0x55555555u) << 1);
+  x = ((x >> 2) & 0x33333333u) | ((x & 0x33333333u) << 2);
+  x = ((x >> 4) & 0x0F0F0F0Fu) | ((x & 0x0F0F0F0Fu) << 4);
+  x = ((x >> 8) & 0x00FF00FFu) | ((x & 0x00FF00FFu) << 8);
+  return (x >> 16) | (x << 16);
+}
+
+// Sobol's second dimension: v_0 = 2^31, v_k = v_{k-1} ^ (v_{k-1} >> 1) (the Pascal matrix).
+uint32_t sobolSecond(uint32_t i) {
+  uint32_t v = 1u << 31, r = 0;
+  for (; i; i >>= 1, v ^= v >> 1)
+    if (i & 1) r ^= v;
+  return r;
+}
+
+// A digital shift (XOR with a constant) maps every elementary interval onto another of the same
+// shape, so the shifted sequence keeps the (0,2)-property. It moves the points off the dyadic grid
+// lines: with the constants' low 18 bits nonzero, no sample of any level <= 7 sits on a cell edge.
+constexpr uint32_t kShiftU = 0x6A09E667u;
+constexpr uint32_t kShiftV = 0xBB67AE85u;
+
+std::unique_ptr<CellLevel> buildLevel(int level) {
+  auto cl = std::make_unique<CellLevel>();
+  cl->level = level;
+  cl->count = cellCount(level);
+  const uint32_t n = 1u << level;
+  const int64_t perFace = int64_t(n) * n;
+  cl->corners.resize(size_t(cl->count) * 4);
+  cl->cornersF.resize(size_t(cl->count) * 12);
+  cl->solidAngle.resize(size_t(cl->count));
+  cl->samples.resize(size_t(cl->count));
+  cl->sampleRank.assign(size_t(cl->count), UINT32_MAX);
+
+  // Face coordinates of the grid lines; exact dyadic values, so corners shared by neighbouring cells
+  // (and by two faces along a cube edge) come out bit-identical.
+  std::vector<double> grid(n + 1);
+  for (uint32_t k = 0; k <= n; ++k) grid[k] = -1.0 + 2.0 * double(k) / double(n);
+
+  for (int face = 0; face < 6; ++face) {
+    for (uint32_t iv = 0; iv < n; ++iv) {
+      for (uint32_t iu = 0; iu < n; ++iu) {
+        const int64_t j = face * perFace + mortonEncode(iu, iv);
+        const double a0 = grid[iu], a1 = grid[iu + 1], b0 = grid[iv], b1 = grid[iv + 1];
+        const double ca[4] = {a0, a1, a1, a0}, cb[4] = {b0, b0, b1, b1};  // around the cell
+        for (int k = 0; k < 4; ++k) {
+          Vec3 c = normalize(faceDirection(face, ca[k], cb[k]));
+          cl->corners[size_t(4 * j + k)] = c;
+          cl->cornersF[size_t(12 * j + 3 * k + 0)] = float(c.x);
+          cl->cornersF[size_t(12 * j + 3 * k + 1)] = float(c.y);
+          cl->cornersF[size_t(12 * j + 3 * k + 2)] = float(c.z);
+        }
+        // The cell is the central projection of its face-plane rectangle: the exact solid angle of
+        // that rectangle, by inclusion-exclusion of corner-anchored ones.
+        cl->solidAngle[size_t(j)] = rectangleSolidAngle(a1, b1) - rectangleSolidAngle(a0, b1) -
+                                    rectangleSolidAngle(a1, b0) + rectangleSolidAngle(a0, b0);
+      }
+    }
+    // The first 4^r points of the face's sequence: one per cell (a (0, 2r, 2)-net).
+    for (uint32_t i = 0; i < uint32_t(perFace); ++i) {
+      const uint32_t x = reverseBits(i) ^ kShiftU, y = sobolSecond(i) ^ kShiftV;
+      // The cell from the integer bits, so the assignment never depends on rounding.
+      const uint32_t iu = level ? x >> (32 - level) : 0, iv = level ? y >> (32 - level) : 0;
+      const int64_t j = face * perFace + mortonEncode(iu, iv);
+      if (cl->sampleRank[size_t(j)] != UINT32_MAX)
+        fail(PPRT_ERROR_UNKNOWN, "cellLevel: two samples in one cell (the sequence is not a (0,2)-net)");
+      const double a = 2.0 * (double(x) / 4294967296.0) - 1.0, b = 2.0 * (double(y) / 4294967296.0) - 1.0;
+      cl->samples[size_t(j)] = normalize(faceDirection(face, a, b));
+      cl->sampleRank[size_t(j)] = i;
+    }
+  }
+  for (uint32_t r : cl->sampleRank)
+    if (r == UINT32_MAX) fail(PPRT_ERROR_UNKNOWN, "cellLevel: a cell got no sample");
+  return cl;
+}
+
+}  // namespace
+
+uint32_t mortonEncode(uint32_t iu, uint32_t iv) { return spreadBits(iu) | (spreadBits(iv) << 1); }
+
+void mortonDecode(uint32_t m, uint32_t* iu, uint32_t* iv) {
+  *iu = compactBits(m);
+  *iv = compactBits(m >> 1);
+}
+
+int64_t directionToCell(int level, const Vec3& d) {
+  checkLevel(level, "directionToCell");
+  int face;
+  double a, b;
+  directionToFace(d, &face, &a, &b);
+  const uint32_t n = 1u << level;
+  return int64_t(face) * n * n + mortonEncode(faceCoordToCell(a, n), faceCoordToCell(b, n));
+}
+
+const CellLevel& cellLevel(int level) {
+  checkLevel(level, "cellLevel");
+  // Built on first use, then shared and never freed: callers keep references for the whole run.
+  // call_once retries if a build throws, and blocks concurrent first callers until it is done.
+  static std::array<std::once_flag, kMaxLevel + 1> once;
+  static std::array<CellLevel*, kMaxLevel + 1> levels{};
+  std::call_once(once[size_t(level)], [level] { levels[size_t(level)] = buildLevel(level).release(); });
+  return *levels[size_t(level)];
+}
+
+double clippedCosine(const CellLevel& cells, int64_t cell, const Vec3& normal) {
+  double c[12];
+  for (int k = 0; k < 4; ++k) {
+    const Vec3& v = cells.corners[size_t(4 * cell + k)];
+    c[3 * k] = v.x;
+    c[3 * k + 1] = v.y;
+    c[3 * k + 2] = v.z;
+  }
+  return pprt_clipped_cosine<double>(c, normal.x, normal.y, normal.z);
+}
+
+bool cellBelowHorizon(const CellLevel& cells, int64_t cell, const Vec3& normal) {
+  // The cell is the convex cone over its corners, so it is below the plane iff all corners are.
+  for (int k = 0; k < 4; ++k)
+    if (dot(cells.corners[size_t(4 * cell + k)], normal) > 0) return false;
+  return true;
+}
+
+Vec3 traceDirection(const Vec3& sample, const Vec3& normal) {
+  static const double sinLift = std::sin(kHorizonLift), cosLift = std::cos(kHorizonLift);
+  const double h = dot(sample, normal);
+  if (h >= sinLift) return sample;
+  // Along the great circle through the sample and N: the sample's tangential part, lifted.
+  Vec3 t = normalize(sample - normal * h);
+  if (length(t) < 0.5) {
+    // sample == -N (or numerically so): every great circle through N qualifies; take any tangent.
+    const Vec3 axis = std::fabs(normal.x) < 0.9 ? Vec3{1, 0, 0} : Vec3{0, 1, 0};
+    t = normalize(cross(normal, axis));
+  }
+  return t * cosLift + normal * sinLift;
+}
+
+}  // namespace pprt
