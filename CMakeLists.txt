@@ -37,15 +37,6 @@ pkg_check_modules(STB REQUIRED IMPORTED_TARGET stb)
 
 configure_file(include/pprt/pprt_version.h.in ${CMAKE_BINARY_DIR}/include/pprt/pprt_version.h @ONLY)
 
-# Kernels: kernels/*.cl and the shared header are embedded into the library at build time.
-file(GLOB PPRT_KERNEL_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/kernels/*.cl ${CMAKE_SOURCE_DIR}/kernels/*.h)
-set(PPRT_EMBEDDED_CPP ${CMAKE_BINARY_DIR}/kernels_embedded.cpp)
-add_custom_command(OUTPUT ${PPRT_EMBEDDED_CPP}
-  COMMAND ${CMAKE_COMMAND} -DOUT=${PPRT_EMBEDDED_CPP} "-DSOURCES=${PPRT_KERNEL_SOURCES}"
-          -P ${CMAKE_SOURCE_DIR}/cmake/embed_kernels.cmake
-  DEPENDS ${PPRT_KERNEL_SOURCES} ${CMAKE_SOURCE_DIR}/cmake/embed_kernels.cmake
-  COMMENT "Embedding OpenCL kernels")
-
 add_subdirectory(lib)
 if(PPRT_BUILD_APPS)
   add_subdirectory(apps)

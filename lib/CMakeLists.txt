@@ -1,5 +1,15 @@
 # The core library, one static module per stage (so each stage and its tests build on their own),
 # combined into the shared library libpprt. The MPI cluster layer (lib/cluster) is its own target.
+# Kernels: kernels/*.cl and the shared header are embedded into the library at build time.
+file(GLOB PPRT_KERNEL_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/kernels/*.cl ${CMAKE_SOURCE_DIR}/kernels/*.h)
+set(PPRT_EMBEDDED_CPP ${CMAKE_CURRENT_BINARY_DIR}/kernels_embedded.cpp)
+string(REPLACE ";" "|" PPRT_KERNEL_SOURCES_ARG "${PPRT_KERNEL_SOURCES}")
+add_custom_command(OUTPUT ${PPRT_EMBEDDED_CPP}
+  COMMAND ${CMAKE_COMMAND} -DOUT=${PPRT_EMBEDDED_CPP} "-DSOURCES=${PPRT_KERNEL_SOURCES_ARG}"
+          -P ${CMAKE_SOURCE_DIR}/cmake/embed_kernels.cmake
+  DEPENDS ${PPRT_KERNEL_SOURCES} ${CMAKE_SOURCE_DIR}/cmake/embed_kernels.cmake
+  COMMENT "Embedding OpenCL kernels" VERBATIM)
+
 function(pprt_module name)
   cmake_parse_arguments(M "" "" "DIRS;LINKS;EXTRA" ${ARGN})
   set(globs "")
@@ -7,6 +17,12 @@ function(pprt_module name)
     list(APPEND globs ${CMAKE_CURRENT_SOURCE_DIR}/${d}/*.cpp)
   endforeach()
   file(GLOB srcs CONFIGURE_DEPENDS ${globs})
+  if(NOT srcs AND NOT M_EXTRA)
+    # A stage with no sources yet still gets a (empty) target, so the others build.
+    set(stub ${CMAKE_CURRENT_BINARY_DIR}/${name}_empty.cpp)
+    file(WRITE ${stub} "// empty stage\n")
+    set(srcs ${stub})
+  endif()
   add_library(${name} STATIC ${srcs} ${M_EXTRA})
   target_include_directories(${name} PUBLIC
     $<BUILD_INTERFACE:${CMAKE_SOURCE_DIR}/lib>

@@ -1,0 +1,425 @@
+#include "transport/bake.h"
+
+#include <algorithm>
+#include <cstring>
+#include <future>
+#include <nlohmann/json.hpp>
+
+#include "core/sysinfo.h"
+#include "sphere/cells.h"
+#include "visibility/visibility.h"
+
+namespace pprt {
+
+namespace {
+
+// Owns one cl_mem.
+struct ClBuffer {
+  cl_mem mem = nullptr;
+  ClBuffer() = default;
+  ClBuffer(cl_context ctx, cl_mem_flags flags, size_t bytes, void* host = nullptr) {
+    cl_int s = CL_SUCCESS;
+    mem = clCreateBuffer(ctx, flags, std::max<size_t>(bytes, 16), bytes ? host : nullptr, &s);
+    if (!bytes && host) {
+      // An empty input: a placeholder buffer so the kernel still gets a valid argument.
+      clReleaseMemObject(mem);
+      mem = clCreateBuffer(ctx, flags & ~(CL_MEM_USE_HOST_PTR | CL_MEM_COPY_HOST_PTR), 16, nullptr, &s);
+    }
+    checkCL(s, "clCreateBuffer");
+  }
+  ~ClBuffer() {
+    if (mem) clReleaseMemObject(mem);
+  }
+  ClBuffer(const ClBuffer&) = delete;
+  ClBuffer& operator=(const ClBuffer&) = delete;
+};
+
+// Read-only input that the device reads in place where it can (PoCL: no copy).
+template <typename T>
+cl_mem inputBuffer(cl_context ctx, const std::vector<T>& v, ClBuffer& owner) {
+  new (&owner) ClBuffer(ctx, CL_MEM_READ_ONLY | CL_MEM_USE_HOST_PTR, v.size() * sizeof(T),
+                        const_cast<T*>(v.data()));
+  return owner.mem;
+}
+
+inline void setArgs(cl_kernel, cl_uint) {}
+template <typename A, typename... Rest>
+void setArgs(cl_kernel k, cl_uint index, const A& a, const Rest&... rest) {
+  checkCL(clSetKernelArg(k, index, sizeof(A), &a), "clSetKernelArg");
+  setArgs(k, index + 1, rest...);
+}
+
+size_t roundUp(size_t n, size_t m) { return (n + m - 1) / m * m; }
+
+// Fixed work-group sizes: PoCL compiles a work-group function per size on first use.
+constexpr size_t kDsGroup = 64;
+constexpr size_t kRowGroup = 64;
+
+void zeroBuffer(cl_command_queue q, cl_mem m, size_t bytes) {
+  float zero = 0.0f;
+  checkCL(clEnqueueFillBuffer(q, m, &zero, sizeof zero, 0, bytes, 0, nullptr, nullptr), "clEnqueueFillBuffer");
+}
+
+}  // namespace
+
+Transport::Transport(std::shared_ptr<ClDevice> dev, uint32_t v, uint32_t lvl, uint32_t ch)
+    : device(std::move(dev)), vertices(v), cells(uint32_t(cellCount(int(lvl)))), level(lvl), channels(ch) {
+  cl_int s = CL_SUCCESS;
+  buffer = clCreateBuffer(device->context(), CL_MEM_READ_WRITE | CL_MEM_ALLOC_HOST_PTR, std::max<size_t>(bytes(), 16),
+                          nullptr, &s);
+  checkCL(s, "clCreateBuffer (transport)");
+}
+
+Transport::~Transport() {
+  if (buffer) clReleaseMemObject(buffer);
+}
+
+void Transport::read(float* dst) const {
+  std::lock_guard<std::mutex> g(device->lock());
+  checkCL(clEnqueueReadBuffer(device->queue(), buffer, CL_TRUE, 0, bytes(), dst, 0, nullptr, nullptr),
+          "clEnqueueReadBuffer (transport)");
+}
+
+void Transport::write(const float* src) {
+  std::lock_guard<std::mutex> g(device->lock());
+  checkCL(clEnqueueWriteBuffer(device->queue(), buffer, CL_TRUE, 0, bytes(), src, 0, nullptr, nullptr),
+          "clEnqueueWriteBuffer (transport)");
+}
+
+void Transport::withHostView(const std::function<void(const float*)>& f) const {
+  cl_int s = CL_SUCCESS;
+  void* p = nullptr;
+  {
+    std::lock_guard<std::mutex> g(device->lock());
+    p = clEnqueueMapBuffer(device->queue(), buffer, CL_TRUE, CL_MAP_READ, 0, bytes(), 0, nullptr, nullptr, &s);
+  }
+  checkCL(s, "clEnqueueMapBuffer (transport)");
+  try {
+    f(static_cast<const float*>(p));
+  } catch (...) {
+    std::lock_guard<std::mutex> g(device->lock());
+    clEnqueueUnmapMemObject(device->queue(), buffer, p, 0, nullptr, nullptr);
+    clFinish(device->queue());
+    throw;
+  }
+  std::lock_guard<std::mutex> g(device->lock());
+  checkCL(clEnqueueUnmapMemObject(device->queue(), buffer, p, 0, nullptr, nullptr), "clEnqueueUnmapMemObject");
+  checkCL(clFinish(device->queue()), "clFinish");
+}
+
+int64_t estimateBakeBytes(const SceneData& scene, const BakeOptions& o, double occludedFraction) {
+  int64_t v = int64_t(scene.vertexCount());
+  int64_t cells = cellCount(o.level);
+  int64_t channels = (o.skipGrey && scene.greyAlbedo()) ? 1 : 3;
+  int64_t transport = channels * v * cells * 4;
+  // Rays above the horizon are about half of the cells plus the straddling ones.
+  double traced = 0.55 * double(v) * double(cells);
+  int64_t entries = int64_t(traced * occludedFraction);
+  int64_t visibility = entries * int64_t(sizeof(OccludedEntry)) + v * ((cells + 31) / 32) * 4;
+  // Merged A: about 40% of 3 pairs per front-facing occluded ray, 8 bytes each, plus the sort buffer.
+  int64_t a = int64_t(entries * 3 * 0.45) * 8 + int64_t(entries * 3) * 8 / 16;
+  int64_t chunks = 3 * channels * v * kIrWidth * 4;
+  int64_t previousLevel = o.progressive && o.level > 0 ? transport / 4 + visibility / 4 : 0;
+  return transport + visibility + a + chunks + previousLevel;
+}
+
+namespace {
+
+// DS and IR of one level on the device. Returns the level's transport; fills the report's DS/IR part.
+std::shared_ptr<Transport> shadeLevel(const std::shared_ptr<ClDevice>& dev, const SceneData& scene, const Visibility& vis,
+                                      const BakeOptions& o, uint32_t channels, LevelReport& rep,
+                                      const BakeCallbacks& cb) {
+  const CellLevel& cl = cellLevel(vis.level);
+  const uint32_t nv = uint32_t(scene.vertexCount());
+  const uint32_t cells = uint32_t(cl.count);
+  auto t = std::make_shared<Transport>(dev, nv, uint32_t(vis.level), channels);
+  t->positions = scene.positions;
+  t->normals = scene.normals;
+  t->triangles = scene.triangles;
+
+  std::lock_guard<std::mutex> g(dev->lock());
+  cl_command_queue q = dev->queue();
+  cl_context ctx = dev->context();
+
+  Timer ds;
+  ClBuffer bNormals, bAlbedo, bCorners, bMask;
+  cl_mem normals = inputBuffer(ctx, scene.normals, bNormals);
+  cl_mem albedo = inputBuffer(ctx, scene.albedo, bAlbedo);
+  cl_mem corners = inputBuffer(ctx, cl.cornersF, bCorners);
+  cl_mem mask = inputBuffer(ctx, vis.occludedMask, bMask);
+  cl_kernel kds = dev->kernel("pprt_ds");
+  setArgs(kds, 0, t->buffer, cells, nv, channels, normals, albedo, corners, mask, vis.wordsPerRow);
+  size_t global[2] = {roundUp(cells, kDsGroup), nv};
+  size_t local[2] = {kDsGroup, 1};
+  if (nv > 0) checkCL(clEnqueueNDRangeKernel(q, kds, 2, nullptr, global, local, 0, nullptr, nullptr), "pprt_ds");
+  checkCL(clFinish(q), "clFinish (DS)");
+  rep.dsMs = ds.ms();
+
+  Timer ir;
+  const SparseRows& A = vis.A;
+  rep.irRows = int64_t(A.rows());
+  rep.nnz = int64_t(A.nnz());
+  rep.nnzBeforeMerge = A.nnzBeforeMerge;
+  rep.bounceEnergy.clear();
+  bool runIr = o.bounces > 0 && (A.nnz() > 0 || !o.skipUnoccluded);
+  if (!runIr || A.rows() == 0) {
+    rep.irSkipped = true;
+    rep.bouncesRun = 0;
+    rep.irMs = ir.ms();
+    return t;
+  }
+  ClBuffer bRowPtr, bCols, bVals, bRowVertex;
+  cl_mem rowPtr = inputBuffer(ctx, A.rowPtr, bRowPtr);
+  cl_mem cols = inputBuffer(ctx, A.cols, bCols);
+  cl_mem vals = inputBuffer(ctx, A.vals, bVals);
+  cl_mem rowVertex = inputBuffer(ctx, A.rowVertex, bRowVertex);
+  const uint32_t rows = uint32_t(A.rows());
+  const size_t chunkBytes = size_t(channels) * nv * kIrWidth * sizeof(float);
+  ClBuffer p0(ctx, CL_MEM_READ_WRITE, chunkBytes), q1(ctx, CL_MEM_READ_WRITE, chunkBytes),
+      q2(ctx, CL_MEM_READ_WRITE, chunkBytes);
+  ClBuffer energy(ctx, CL_MEM_READ_WRITE, size_t(channels) * rows * sizeof(float));
+  ClBuffer rowSums(ctx, CL_MEM_READ_WRITE, size_t(channels) * nv * sizeof(float));
+  zeroBuffer(q, p0.mem, chunkBytes);
+  zeroBuffer(q, q1.mem, chunkBytes);
+  zeroBuffer(q, q2.mem, chunkBytes);
+  std::vector<float> hostEnergy(size_t(channels) * std::max(rows, nv));
+  cl_kernel kir = dev->kernel("pprt_ir");
+  cl_kernel ksum = dev->kernel("pprt_row_sums");
+  const uint32_t sumRows = channels * nv;
+  auto sumFloats = [](const std::vector<float>& v, size_t n) {
+    double s = 0;
+    for (size_t i = 0; i < n; ++i) s += v[i];
+    return s;
+  };
+  rep.bounceEnergy.assign(size_t(o.bounces) + 1, 0.0);
+  const uint32_t nchunks = (cells + kIrWidth - 1) / kIrWidth;
+  for (uint32_t c = 0; c < nchunks; ++c) {
+    const uint32_t start = c * kIrWidth, width = std::min<uint32_t>(kIrWidth, cells - start);
+    // The chunk of T0 (every vertex, every channel) into P0; columns past width stay zero.
+    size_t srcOrigin[3] = {start * sizeof(float), 0, 0}, dstOrigin[3] = {0, 0, 0};
+    size_t region[3] = {width * sizeof(float), size_t(channels) * nv, 1};
+    checkCL(clEnqueueCopyBufferRect(q, t->buffer, p0.mem, srcOrigin, dstOrigin, region, cells * sizeof(float), 0,
+                                    kIrWidth * sizeof(float), 0, 0, nullptr, nullptr),
+            "clEnqueueCopyBufferRect");
+    setArgs(ksum, 0, p0.mem, sumRows, rowSums.mem);
+    size_t gs = roundUp(sumRows, kRowGroup), ls = kRowGroup;
+    checkCL(clEnqueueNDRangeKernel(q, ksum, 1, nullptr, &gs, &ls, 0, nullptr, nullptr), "pprt_row_sums");
+    checkCL(clEnqueueReadBuffer(q, rowSums.mem, CL_TRUE, 0, sumRows * sizeof(float), hostEnergy.data(), 0, nullptr,
+                                nullptr),
+            "read row sums");
+    double e0 = sumFloats(hostEnergy, sumRows), total = e0;
+    rep.bounceEnergy[0] += e0;
+    cl_mem prev = p0.mem, cur = q1.mem, spare = q2.mem;
+    for (int b = 1; b <= o.bounces; ++b) {
+      setArgs(kir, 0, rowPtr, cols, vals, rowVertex, rows, nv, channels, albedo, prev, cur, t->buffer, cells, start,
+              width, energy.mem);
+      size_t gi = roundUp(rows, kRowGroup), li = kRowGroup;
+      checkCL(clEnqueueNDRangeKernel(q, kir, 1, nullptr, &gi, &li, 0, nullptr, nullptr), "pprt_ir");
+      checkCL(clEnqueueReadBuffer(q, energy.mem, CL_TRUE, 0, size_t(channels) * rows * sizeof(float),
+                                  hostEnergy.data(), 0, nullptr, nullptr),
+              "read IR energy");
+      double eb = sumFloats(hostEnergy, size_t(channels) * rows);
+      rep.bounceEnergy[size_t(b)] += eb;
+      rep.bouncesRun = std::max(rep.bouncesRun, b);
+      total += eb;
+      // Adaptive stop per chunk: the bounce added less than threshold of this chunk's energy.
+      if (o.adaptive && eb <= o.threshold * total) break;
+      cl_mem next = (prev == p0.mem) ? spare : prev;
+      prev = cur;
+      cur = next;
+    }
+    if (cb.onProgress && !cb.onProgress(vis.level, "ir", double(c + 1), double(nchunks)))
+      fail(PPRT_ERROR_CANCELLED, "bake cancelled during IR");
+  }
+  checkCL(clFinish(q), "clFinish (IR)");
+  rep.bounceEnergy.resize(size_t(rep.bouncesRun) + 1);
+  rep.irMs = ir.ms();
+  return t;
+}
+
+nlohmann::json levelJson(const LevelReport& r) {
+  nlohmann::json j;
+  j["level"] = r.level;
+  j["cells"] = r.cells;
+  j["rays_traced"] = r.raysTraced;
+  j["rays_reused"] = r.raysReused;
+  j["cells_below_horizon_skipped"] = r.cellsBelowHorizon;
+  j["occluded_rays"] = r.occludedRays;
+  j["back_face_hits"] = r.backFaceHits;
+  double tested = double(r.raysTraced + r.raysReused);
+  j["occluded_fraction"] = tested > 0 ? double(r.occludedRays) / tested : 0.0;
+  j["rows_with_occlusion"] = r.rowsWithOcclusion;
+  j["ir_rows"] = r.irRows;
+  j["ir_nnz_before_merge"] = r.nnzBeforeMerge;
+  j["ir_nnz"] = r.nnz;
+  j["ir_skipped"] = r.irSkipped;
+  j["bounces_run"] = r.bouncesRun;
+  j["bounce_energy"] = r.bounceEnergy;
+  std::vector<double> rel;
+  double total = 0;
+  for (double e : r.bounceEnergy) total += e;
+  for (double e : r.bounceEnergy) rel.push_back(total > 0 ? e / total : 0.0);
+  j["bounce_energy_fraction"] = rel;
+  j["channels"] = r.channels;
+  j["trace_ms"] = r.traceMs;
+  j["merge_ms"] = r.mergeMs;
+  j["ds_ms"] = r.dsMs;
+  j["ir_ms"] = r.irMs;
+  j["published_ms"] = r.publishedMs;
+  j["transport_bytes"] = r.transportBytes;
+  j["visibility_bytes"] = r.visibilityBytes;
+  j["peak_rss_bytes"] = r.peakRssBytes;
+  return j;
+}
+
+}  // namespace
+
+BakeResult runBake(const std::shared_ptr<ClDevice>& dev, const std::shared_ptr<const SceneData>& scenePtr,
+                   const BakeOptions& o, const BakeCallbacks& cb) {
+  Timer total;
+  const SceneData& scene = *scenePtr;
+  if (o.level < 0 || o.level > kMaxLevel)
+    fail(PPRT_ERROR_INVALID_ARGUMENT, "level must be in 0.." + std::to_string(kMaxLevel));
+  if (o.bounces < 0) fail(PPRT_ERROR_INVALID_ARGUMENT, "bounces must be >= 0");
+  if (!(o.threshold >= 0)) fail(PPRT_ERROR_INVALID_ARGUMENT, "threshold must be >= 0");
+  double budget = o.maxMemory > 0 ? o.maxMemory : 0.8 * double(physicalMemoryBytes());
+  int64_t estimate = estimateBakeBytes(scene, o);
+  if (double(estimate) > budget)
+    fail(PPRT_ERROR_OUT_OF_MEMORY, "the bake needs about " + std::to_string(estimate >> 20) + " MiB, above the budget of " +
+                                       std::to_string(int64_t(budget) >> 20) +
+                                       " MiB (max_memory); use a lower level or RGB->grey albedo");
+  const uint32_t channels = (o.skipGrey && scene.greyAlbedo()) ? 1u : 3u;
+  const int threads = o.threads > 0 ? o.threads : dev->threads();
+
+  Timer bvhTimer;
+  SceneBvh bvh(dev->embree(), scene);
+  double bvhMs = bvhTimer.ms();
+  std::string embreeError = dev->takeEmbreeError();
+  if (!embreeError.empty()) fail(PPRT_ERROR_EMBREE, embreeError);
+
+  BakeResult result;
+  const int first = o.progressive ? 0 : o.level;
+  auto trace = [&](int level, const Visibility* previous) {
+    VisibilityOptions vo;
+    vo.level = level;
+    vo.threads = threads;
+    vo.skipHorizon = o.skipHorizon;
+    vo.previous = (o.reuseRays && previous) ? previous : nullptr;
+    if (cb.onProgress)
+      vo.progress = [&cb, level](int64_t done, int64_t all) { return cb.onProgress(level, "trace", double(done), double(all)); };
+    return std::make_shared<Visibility>(computeVisibility(scene, bvh, vo));
+  };
+
+  std::shared_ptr<Visibility> vis;
+  std::future<std::shared_ptr<Visibility>> nextVis;
+  for (int level = first; level <= o.level; ++level) {
+    std::shared_ptr<Visibility> previous = vis;
+    if (nextVis.valid()) {
+      vis = nextVis.get();
+    } else {
+      vis = trace(level, previous.get());
+    }
+    previous.reset();
+    // Overlap: trace level r+1 on the Embree threads while the device shades level r.
+    if (o.progressive && o.overlap && level < o.level) {
+      std::shared_ptr<Visibility> cur = vis;
+      nextVis = std::async(std::launch::async, [&trace, level, cur] { return trace(level + 1, cur.get()); });
+    }
+    LevelReport rep;
+    rep.level = level;
+    rep.cells = vis->cells;
+    rep.raysTraced = vis->raysTraced;
+    rep.raysReused = vis->raysReused;
+    rep.cellsBelowHorizon = vis->cellsBelowHorizon;
+    rep.occludedRays = vis->occludedRays;
+    rep.backFaceHits = vis->backFaceHits;
+    rep.rowsWithOcclusion = vis->rowsWithOcclusion;
+    rep.traceMs = vis->traceMs;
+    rep.mergeMs = vis->mergeMs;
+    rep.channels = int(channels);
+    rep.visibilityBytes = int64_t(vis->bytes());
+    std::shared_ptr<Transport> t;
+    try {
+      t = shadeLevel(dev, scene, *vis, o, channels, rep, cb);
+    } catch (...) {
+      if (nextVis.valid()) nextVis.wait();
+      throw;
+    }
+    t->bounces = uint32_t(rep.bouncesRun);
+    rep.transportBytes = int64_t(t->bytes());
+    rep.peakRssBytes = peakRssBytes();
+    rep.publishedMs = total.ms();
+    result.levels.push_back(rep);
+    result.transport = t;
+    if (cb.onLevel && !cb.onLevel(t, rep)) {
+      if (nextVis.valid()) nextVis.wait();
+      fail(PPRT_ERROR_CANCELLED, "bake cancelled after level " + std::to_string(level));
+    }
+    if (!o.progressive || level == o.level) break;
+    if (level < o.level && !nextVis.valid()) {
+      // No overlap: the next iteration traces synchronously, reusing this level's rays.
+    }
+  }
+  if (!o.reuseRays) vis.reset();
+
+  nlohmann::json j;
+  j["vertices"] = scene.vertexCount();
+  j["triangles"] = scene.triangleCount();
+  j["input_triangles"] = scene.inputTriangles;
+  j["unreferenced_vertices"] = scene.unreferencedVertices;
+  j["degenerate_triangles"] = scene.degenerateTriangles;
+  j["channels"] = channels;
+  j["grey_albedo"] = scene.greyAlbedo();
+  j["bvh_ms"] = bvhMs;
+  j["threads"] = threads;
+  j["device"] = dev->name();
+  j["options"] = {{"level", o.level},           {"bounces", o.bounces},           {"threshold", o.threshold},
+                  {"progressive", o.progressive}, {"overlap", o.overlap},           {"skip_horizon", o.skipHorizon},
+                  {"skip_grey", o.skipGrey},     {"skip_unoccluded", o.skipUnoccluded}, {"adaptive", o.adaptive},
+                  {"reuse_rays", o.reuseRays}};
+  j["memory_estimate_bytes"] = estimate;
+  j["levels"] = nlohmann::json::array();
+  for (auto& r : result.levels) j["levels"].push_back(levelJson(r));
+  j["total_ms"] = total.ms();
+  j["peak_rss_bytes"] = peakRssBytes();
+  result.reportJson = j.dump(2);
+  if (result.transport) result.transport->report = result.reportJson;
+  return result;
+}
+
+void relight(const Transport& t, cl_mem light, size_t lightOffsetFloats, cl_mem out, size_t outOffsetFloats) {
+  ClDevice& dev = *t.device;
+  std::lock_guard<std::mutex> g(dev.lock());
+  cl_context ctx = dev.context();
+  cl_command_queue q = dev.queue();
+  const uint32_t cellsPadded = uint32_t(roundUp(t.cells, 32));
+  ClBuffer planar(ctx, CL_MEM_READ_WRITE, size_t(3) * cellsPadded * sizeof(float));
+  cl_kernel kp = dev.kernel("pprt_light_planar");
+  setArgs(kp, 0, light, uint32_t(lightOffsetFloats), t.cells, planar.mem, cellsPadded);
+  size_t gp = roundUp(cellsPadded, kRowGroup), lp = kRowGroup;
+  checkCL(clEnqueueNDRangeKernel(q, kp, 1, nullptr, &gp, &lp, 0, nullptr, nullptr), "pprt_light_planar");
+  cl_kernel kr = dev.kernel("pprt_relight");
+  setArgs(kr, 0, t.buffer, t.vertices, t.cells, t.channels, planar.mem, cellsPadded, out, uint32_t(outOffsetFloats));
+  size_t gr = roundUp(std::max<uint32_t>(t.vertices, 1), kRowGroup), lr = kRowGroup;
+  checkCL(clEnqueueNDRangeKernel(q, kr, 1, nullptr, &gr, &lr, 0, nullptr, nullptr), "pprt_relight");
+  // The planar buffer is released on return; OpenCL keeps it alive until the kernels finish.
+}
+
+std::vector<float> relightHost(const Transport& t, const std::vector<float>& lightCells) {
+  if (lightCells.size() != size_t(3) * t.cells)
+    fail(PPRT_ERROR_INVALID_ARGUMENT, "light has " + std::to_string(lightCells.size() / 3) + " cells, transport has " +
+                                          std::to_string(t.cells));
+  cl_context ctx = t.device->context();
+  ClBuffer light(ctx, CL_MEM_READ_ONLY | CL_MEM_COPY_HOST_PTR, lightCells.size() * sizeof(float),
+                 const_cast<float*>(lightCells.data()));
+  ClBuffer out(ctx, CL_MEM_WRITE_ONLY, size_t(3) * t.vertices * sizeof(float));
+  relight(t, light.mem, 0, out.mem, 0);
+  std::vector<float> rgb(size_t(3) * t.vertices);
+  std::lock_guard<std::mutex> g(t.device->lock());
+  checkCL(clEnqueueReadBuffer(t.device->queue(), out.mem, CL_TRUE, 0, rgb.size() * sizeof(float), rgb.data(), 0,
+                              nullptr, nullptr),
+          "read relight output");
+  return rgb;
+}
+
+} // namespace pprt

@@ -1,0 +1,91 @@
+// The bake: DS (OpenCL) and IR (OpenCL) on top of visibility, one level or progressively 0..R, and
+// the device-side transport it publishes. Relighting lives here too (it reads the same buffer).
+#pragma once
+#include <CL/cl.h>
+
+#include <functional>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "scene/scene.h"
+#include "transport/cl_device.h"
+
+namespace pprt {
+
+constexpr int kIrWidth = 64;  // cells per IR chunk; matches PPRT_IR_WIDTH in kernels/ir.cl
+
+struct BakeOptions {
+  int level = 4;
+  int bounces = 8;
+  double threshold = 1e-3;
+  bool progressive = false;
+  bool overlap = true;
+  bool skipHorizon = true;
+  bool skipGrey = true;
+  bool skipUnoccluded = true;
+  bool adaptive = true;
+  bool reuseRays = true;
+  int threads = 0;
+  double maxMemory = 0;  // bytes; 0 = 80% of physical memory
+};
+
+// A level's transport on the device, with the geometry it belongs to (for relighting and files).
+class Transport {
+public:
+  Transport(std::shared_ptr<ClDevice> device, uint32_t vertices, uint32_t level, uint32_t channels);
+  ~Transport();
+  Transport(const Transport&) = delete;
+  Transport& operator=(const Transport&) = delete;
+
+  std::shared_ptr<ClDevice> device;
+  cl_mem buffer = nullptr;  // channels * vertices * cells floats, [channel][vertex][cell]
+  uint32_t vertices = 0, cells = 0, level = 0, channels = 1, bounces = 0;
+  std::vector<float> positions, normals;
+  std::vector<uint32_t> triangles;
+  std::string report;  // JSON
+
+  size_t floatCount() const { return size_t(channels) * vertices * cells; }
+  size_t bytes() const { return floatCount() * sizeof(float); }
+  void read(float* dst) const;           // blocking copy to host
+  void write(const float* src);          // blocking copy from host
+  // Maps the buffer for reading (zero-copy on CPU devices), calls f, unmaps.
+  void withHostView(const std::function<void(const float*)>& f) const;
+};
+
+struct LevelReport {
+  int level = 0;
+  int64_t cells = 0, raysTraced = 0, raysReused = 0, cellsBelowHorizon = 0, occludedRays = 0, backFaceHits = 0;
+  int64_t rowsWithOcclusion = 0, irRows = 0, nnzBeforeMerge = 0, nnz = 0;
+  int bouncesRun = 0;
+  std::vector<double> bounceEnergy;     // sum over T_b (b = 0: direct)
+  double traceMs = 0, mergeMs = 0, dsMs = 0, irMs = 0, publishedMs = 0;
+  bool irSkipped = false;
+  int channels = 1;
+  int64_t transportBytes = 0, visibilityBytes = 0, peakRssBytes = 0;
+};
+
+struct BakeCallbacks {
+  // Called with each level's transport; return false to cancel.
+  std::function<bool(const std::shared_ptr<Transport>&, const LevelReport&)> onLevel;
+  // (level, stage, done, total); return false to cancel.
+  std::function<bool(int, const char*, double, double)> onProgress;
+};
+
+struct BakeResult {
+  std::shared_ptr<Transport> transport;  // the last level
+  std::vector<LevelReport> levels;
+  std::string reportJson;
+};
+
+BakeResult runBake(const std::shared_ptr<ClDevice>& device, const std::shared_ptr<const SceneData>& scene,
+                   const BakeOptions& options, const BakeCallbacks& callbacks);
+
+// Peak memory a bake at this level is expected to need (transport, I, A, IR chunk buffers), bytes.
+int64_t estimateBakeBytes(const SceneData& scene, const BakeOptions& options, double occludedFraction = 0.25);
+
+// radiance[3 v + c] = sum_j T[c'][v][j] L[j][c], on the device.
+void relight(const Transport& t, cl_mem light, size_t lightOffsetFloats, cl_mem out, size_t outOffsetFloats);
+std::vector<float> relightHost(const Transport& t, const std::vector<float>& lightCells);
+
+} // namespace pprt

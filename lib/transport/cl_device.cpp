@@ -1,0 +1,245 @@
+#include "transport/cl_device.h"
+
+#include <cstdlib>
+#include <fstream>
+#include <sstream>
+#include <vector>
+
+#include "core/sysinfo.h"
+
+namespace pprt {
+
+// Program sources in build order; pprt_shared.h comes first so the .cl files need no include path.
+static const char* const kKernelFiles[] = {"pprt_shared.h", "ds.cl", "ir.cl", "relight.cl"};
+
+const char* clErrorName(cl_int s) {
+  switch (s) {
+#define PPRT_CL_CASE(x) case x: return #x;
+    PPRT_CL_CASE(CL_SUCCESS) PPRT_CL_CASE(CL_DEVICE_NOT_FOUND) PPRT_CL_CASE(CL_DEVICE_NOT_AVAILABLE)
+    PPRT_CL_CASE(CL_COMPILER_NOT_AVAILABLE) PPRT_CL_CASE(CL_MEM_OBJECT_ALLOCATION_FAILURE)
+    PPRT_CL_CASE(CL_OUT_OF_RESOURCES) PPRT_CL_CASE(CL_OUT_OF_HOST_MEMORY) PPRT_CL_CASE(CL_BUILD_PROGRAM_FAILURE)
+    PPRT_CL_CASE(CL_INVALID_VALUE) PPRT_CL_CASE(CL_INVALID_DEVICE) PPRT_CL_CASE(CL_INVALID_CONTEXT)
+    PPRT_CL_CASE(CL_INVALID_COMMAND_QUEUE) PPRT_CL_CASE(CL_INVALID_MEM_OBJECT) PPRT_CL_CASE(CL_INVALID_KERNEL)
+    PPRT_CL_CASE(CL_INVALID_KERNEL_NAME) PPRT_CL_CASE(CL_INVALID_ARG_INDEX) PPRT_CL_CASE(CL_INVALID_ARG_VALUE)
+    PPRT_CL_CASE(CL_INVALID_ARG_SIZE) PPRT_CL_CASE(CL_INVALID_WORK_GROUP_SIZE) PPRT_CL_CASE(CL_INVALID_WORK_ITEM_SIZE)
+    PPRT_CL_CASE(CL_INVALID_GLOBAL_WORK_SIZE) PPRT_CL_CASE(CL_INVALID_BUFFER_SIZE) PPRT_CL_CASE(CL_INVALID_OPERATION)
+    PPRT_CL_CASE(CL_INVALID_PLATFORM) PPRT_CL_CASE(CL_INVALID_KERNEL_ARGS)
+    case -1001: return "CL_PLATFORM_NOT_FOUND_KHR";
+#undef PPRT_CL_CASE
+    default: return "CL_ERROR";
+  }
+}
+
+void checkCL(cl_int status, const char* what) {
+  if (status == CL_SUCCESS) return;
+  PPRTError code = (status == CL_MEM_OBJECT_ALLOCATION_FAILURE || status == CL_OUT_OF_HOST_MEMORY ||
+                    status == CL_INVALID_BUFFER_SIZE)
+                       ? PPRT_ERROR_OUT_OF_MEMORY
+                       : PPRT_ERROR_OPENCL;
+  fail(code, std::string("OpenCL: ") + what + " failed: " + clErrorName(status) + " (" + std::to_string(status) + ")");
+}
+
+static std::string deviceInfoString(cl_device_id d, cl_device_info what) {
+  size_t n = 0;
+  clGetDeviceInfo(d, what, 0, nullptr, &n);
+  std::string s(n, '\0');
+  clGetDeviceInfo(d, what, n, &s[0], nullptr);
+  while (!s.empty() && s.back() == '\0') s.pop_back();
+  return s;
+}
+
+static std::string platformInfoString(cl_platform_id p, cl_platform_info what) {
+  size_t n = 0;
+  clGetPlatformInfo(p, what, 0, nullptr, &n);
+  std::string s(n, '\0');
+  clGetPlatformInfo(p, what, n, &s[0], nullptr);
+  while (!s.empty() && s.back() == '\0') s.pop_back();
+  return s;
+}
+
+void embreeErrorCallback(void* user, RTCError code, const char* message) {
+  auto* dev = static_cast<ClDevice*>(user);
+  std::lock_guard<std::mutex> g(dev->embreeErrorLock_);
+  dev->embreeError_ = std::string("Embree error ") + std::to_string(int(code)) + ": " + (message ? message : "");
+}
+
+std::string ClDevice::takeEmbreeError() {
+  std::lock_guard<std::mutex> g(embreeErrorLock_);
+  std::string s;
+  s.swap(embreeError_);
+  return s;
+}
+
+struct DeviceCandidate {
+  cl_platform_id platform;
+  cl_device_id device;
+  std::string name, platform_name;
+  cl_device_type type;
+};
+
+static std::vector<DeviceCandidate> listDevices() {
+  cl_uint np = 0;
+  cl_int s = clGetPlatformIDs(0, nullptr, &np);
+  if (s != CL_SUCCESS || np == 0)
+    fail(PPRT_ERROR_UNSUPPORTED_DEVICE,
+         "no OpenCL platform found (is an ICD such as pocl-opencl-icd installed? " + std::string(clErrorName(s)) + ")");
+  std::vector<cl_platform_id> platforms(np);
+  clGetPlatformIDs(np, platforms.data(), nullptr);
+  std::vector<DeviceCandidate> out;
+  for (cl_platform_id p : platforms) {
+    cl_uint nd = 0;
+    if (clGetDeviceIDs(p, CL_DEVICE_TYPE_ALL, 0, nullptr, &nd) != CL_SUCCESS || nd == 0) continue;
+    std::vector<cl_device_id> devs(nd);
+    clGetDeviceIDs(p, CL_DEVICE_TYPE_ALL, nd, devs.data(), nullptr);
+    for (cl_device_id d : devs) {
+      cl_device_type type = 0;
+      clGetDeviceInfo(d, CL_DEVICE_TYPE, sizeof type, &type, nullptr);
+      out.push_back({p, d, deviceInfoString(d, CL_DEVICE_NAME), platformInfoString(p, CL_PLATFORM_NAME), type});
+    }
+  }
+  if (out.empty()) fail(PPRT_ERROR_UNSUPPORTED_DEVICE, "no OpenCL device found on any platform");
+  return out;
+}
+
+ClDevice::ClDevice(const std::map<std::string, std::string>& config, cl_command_queue queue) {
+  auto get = [&](const char* key, const std::string& def) {
+    auto it = config.find(key);
+    return it == config.end() ? def : it->second;
+  };
+  verbose_ = get("verbose", "0") != "0";
+  threads_ = std::atoi(get("threads", "0").c_str());
+  if (threads_ <= 0) threads_ = hardwareThreads();
+
+  if (queue) {
+    checkCL(clRetainCommandQueue(queue), "clRetainCommandQueue");
+    queue_ = queue;
+    checkCL(clGetCommandQueueInfo(queue, CL_QUEUE_CONTEXT, sizeof context_, &context_, nullptr), "clGetCommandQueueInfo");
+    checkCL(clGetCommandQueueInfo(queue, CL_QUEUE_DEVICE, sizeof device_, &device_, nullptr), "clGetCommandQueueInfo");
+    checkCL(clRetainContext(context_), "clRetainContext");
+    checkCL(clGetDeviceInfo(device_, CL_DEVICE_PLATFORM, sizeof platform_, &platform_, nullptr), "clGetDeviceInfo");
+  } else {
+    std::vector<DeviceCandidate> all = listDevices();
+    const char* envDev = std::getenv("PPRT_DEVICE");
+    std::string want = get("device", envDev ? envDev : "");
+    const DeviceCandidate* chosen = nullptr;
+    if (want.empty()) {
+      for (auto& c : all)
+        if (c.platform_name.find("Portable Computing Language") != std::string::npos && (c.type & CL_DEVICE_TYPE_CPU)) {
+          chosen = &c;
+          break;
+        }
+      if (!chosen) chosen = &all[0];
+    } else {
+      char* end = nullptr;
+      long idx = std::strtol(want.c_str(), &end, 10);
+      if (end && *end == '\0' && idx >= 0 && size_t(idx) < all.size()) chosen = &all[size_t(idx)];
+      for (size_t i = 0; !chosen && i < all.size(); ++i)
+        if (all[i].name.find(want) != std::string::npos || all[i].platform_name.find(want) != std::string::npos ||
+            (want == "cpu" && (all[i].type & CL_DEVICE_TYPE_CPU)) || (want == "gpu" && (all[i].type & CL_DEVICE_TYPE_GPU)))
+          chosen = &all[i];
+      if (!chosen) {
+        std::string list;
+        for (size_t i = 0; i < all.size(); ++i)
+          list += "\n  " + std::to_string(i) + ": " + all[i].name + " (" + all[i].platform_name + ")";
+        fail(PPRT_ERROR_UNSUPPORTED_DEVICE, "no OpenCL device matches '" + want + "' (PPRT_DEVICE or device=); devices:" + list);
+      }
+    }
+    platform_ = chosen->platform;
+    device_ = chosen->device;
+    cl_int s = CL_SUCCESS;
+    cl_context_properties props[] = {CL_CONTEXT_PLATFORM, cl_context_properties(platform_), 0};
+    context_ = clCreateContext(props, 1, &device_, nullptr, nullptr, &s);
+    checkCL(s, "clCreateContext");
+    queue_ = clCreateCommandQueue(context_, device_, 0, &s);
+    checkCL(s, "clCreateCommandQueue");
+  }
+  name_ = deviceInfoString(device_, CL_DEVICE_NAME);
+  version_ = deviceInfoString(device_, CL_DEVICE_VERSION);
+  platformName_ = platformInfoString(platform_, CL_PLATFORM_NAME);
+  isPocl_ = platformName_.find("Portable Computing Language") != std::string::npos;
+
+  std::string ecfg = "threads=" + std::to_string(threads_) + ",set_affinity=0";
+  embree_ = rtcNewDevice(ecfg.c_str());
+  if (!embree_) fail(PPRT_ERROR_EMBREE, "rtcNewDevice failed (error " + std::to_string(int(rtcGetDeviceError(nullptr))) + ")");
+  rtcSetDeviceErrorFunction(embree_, embreeErrorCallback, this);
+
+  // Build in the background: PoCL's cold build takes ~0.7 s, which a bake hides behind the BVH.
+  programBuild_ = std::async(std::launch::async, [this] { buildProgram(); });
+}
+
+ClDevice::~ClDevice() {
+  if (programBuild_.valid()) programBuild_.wait();
+  if (queue_) clFinish(queue_);
+  for (auto& k : kernels_) clReleaseKernel(k.second);
+  if (program_) clReleaseProgram(program_);
+  if (queue_) clReleaseCommandQueue(queue_);
+  if (context_) clReleaseContext(context_);
+  if (embree_) rtcReleaseDevice(embree_);
+}
+
+static std::string readFile(const std::string& path) {
+  std::ifstream f(path, std::ios::binary);
+  if (!f) fail(PPRT_ERROR_IO, "PPRT_KERNEL_DIR: cannot read " + path);
+  std::stringstream ss;
+  ss << f.rdbuf();
+  return ss.str();
+}
+
+void ClDevice::buildProgram() {
+  try {
+    std::vector<std::string> sources;
+    const char* dir = std::getenv("PPRT_KERNEL_DIR");
+    for (const char* file : kKernelFiles) {
+      if (dir && *dir) {
+        sources.push_back(readFile(std::string(dir) + "/" + file));
+      } else {
+        const char* src = embeddedKernelSource(file);
+        if (!src) fail(PPRT_ERROR_KERNEL_BUILD, std::string("kernel source not embedded: ") + file);
+        sources.push_back(src);
+      }
+    }
+    std::vector<const char*> ptrs;
+    std::vector<size_t> lens;
+    for (auto& s : sources) {
+      ptrs.push_back(s.c_str());
+      lens.push_back(s.size());
+    }
+    cl_int s = CL_SUCCESS;
+    cl_program prog = clCreateProgramWithSource(context_, cl_uint(ptrs.size()), ptrs.data(), lens.data(), &s);
+    checkCL(s, "clCreateProgramWithSource");
+    const char* options = "-cl-std=CL1.2 -DPPRT_EMBEDDED=1";
+    s = clBuildProgram(prog, 1, &device_, options, nullptr, nullptr);
+    if (s != CL_SUCCESS) {
+      size_t n = 0;
+      clGetProgramBuildInfo(prog, device_, CL_PROGRAM_BUILD_LOG, 0, nullptr, &n);
+      std::string log(n, '\0');
+      clGetProgramBuildInfo(prog, device_, CL_PROGRAM_BUILD_LOG, n, &log[0], nullptr);
+      clReleaseProgram(prog);
+      fail(PPRT_ERROR_KERNEL_BUILD, std::string("OpenCL program build failed (") + clErrorName(s) + "):\n" + log);
+    }
+    std::lock_guard<std::mutex> g(programLock_);
+    program_ = prog;
+  } catch (const std::exception& e) {
+    std::lock_guard<std::mutex> g(programLock_);
+    buildError_ = e.what();
+  }
+}
+
+void ClDevice::waitForProgram() {
+  if (programBuild_.valid()) programBuild_.wait();
+  std::lock_guard<std::mutex> g(programLock_);
+  if (!program_) fail(PPRT_ERROR_KERNEL_BUILD, buildError_.empty() ? "OpenCL program not built" : buildError_);
+}
+
+cl_kernel ClDevice::kernel(const std::string& name) {
+  waitForProgram();
+  auto it = kernels_.find(name);
+  if (it != kernels_.end()) return it->second;
+  cl_int s = CL_SUCCESS;
+  cl_kernel k = clCreateKernel(program_, name.c_str(), &s);
+  checkCL(s, ("clCreateKernel " + name).c_str());
+  kernels_[name] = k;
+  return k;
+}
+
+} // namespace pprt

@@ -1,0 +1,74 @@
+// The OpenCL + Embree device behind a PPRTDevice: context, queue, built program, Embree device.
+#pragma once
+#include <CL/cl.h>
+#include <embree3/rtcore.h>
+
+#include <functional>
+#include <future>
+#include <map>
+#include <mutex>
+#include <string>
+
+#include "core/common.h"
+
+namespace pprt {
+
+// Throws pprt::Error(PPRT_ERROR_OPENCL) with the call and the OpenCL error name on failure.
+void checkCL(cl_int status, const char* what);
+const char* clErrorName(cl_int status);
+
+class ClDevice {
+public:
+  // config: parsed "key=value,..." (device, threads, verbose). queue: a caller's queue or null.
+  ClDevice(const std::map<std::string, std::string>& config, cl_command_queue queue);
+  ~ClDevice();
+  ClDevice(const ClDevice&) = delete;
+  ClDevice& operator=(const ClDevice&) = delete;
+
+  cl_context context() const { return context_; }
+  cl_command_queue queue() const { return queue_; }
+  cl_device_id device() const { return device_; }
+  RTCDevice embree() const { return embree_; }
+  int threads() const { return threads_; }
+  bool verbose() const { return verbose_; }
+  const std::string& name() const { return name_; }
+  const std::string& platformName() const { return platformName_; }
+  const std::string& version() const { return version_; }
+  bool isPocl() const { return isPocl_; }
+
+  // A kernel of the library's program (built in the background from device creation on, so the
+  // build overlaps scene loading and BVH construction). Kernels are cached; callers hold lock().
+  cl_kernel kernel(const std::string& name);
+  // Waits for the program build; throws KERNEL_BUILD with the log on failure.
+  void waitForProgram();
+  std::mutex& lock() { return lock_; }
+
+  // Embree errors land here; the API layer fetches and clears them.
+  std::string takeEmbreeError();
+
+private:
+  void buildProgram();
+  cl_platform_id platform_ = nullptr;
+  cl_device_id device_ = nullptr;
+  cl_context context_ = nullptr;
+  cl_command_queue queue_ = nullptr;
+  RTCDevice embree_ = nullptr;
+  int threads_ = 0;
+  bool verbose_ = false;
+  bool isPocl_ = false;
+  std::string name_, platformName_, version_;
+  std::mutex lock_;
+  std::mutex programLock_;
+  std::future<void> programBuild_;
+  cl_program program_ = nullptr;
+  std::string buildError_;
+  std::map<std::string, cl_kernel> kernels_;
+  std::mutex embreeErrorLock_;
+  std::string embreeError_;
+  friend void embreeErrorCallback(void*, RTCError, const char*);
+};
+
+// Sources of the library's kernels, embedded at build time (or read from $PPRT_KERNEL_DIR).
+const char* embeddedKernelSource(const std::string& name);
+
+} // namespace pprt

@@ -1,0 +1,273 @@
+#include "visibility/visibility.h"
+
+#include <algorithm>
+#include <chrono>
+#include <limits>
+#include <thread>
+
+#include "core/sysinfo.h"
+
+namespace pprt {
+
+SceneBvh::SceneBvh(RTCDevice device, const SceneData& scene) {
+  // Centre on the bounding box in double so a scene far from the origin keeps float precision.
+  Vec3 lo(1e300, 1e300, 1e300), hi(-1e300, -1e300, -1e300);
+  size_t nv = scene.vertexCount();
+  for (size_t i = 0; i < nv; ++i) {
+    if (!scene.referenced.empty() && !scene.referenced[i]) continue;
+    for (int k = 0; k < 3; ++k) {
+      double p = scene.positions[3 * i + k];
+      (k == 0 ? lo.x : k == 1 ? lo.y : lo.z) = std::min(k == 0 ? lo.x : k == 1 ? lo.y : lo.z, p);
+      (k == 0 ? hi.x : k == 1 ? hi.y : hi.z) = std::max(k == 0 ? hi.x : k == 1 ? hi.y : hi.z, p);
+    }
+  }
+  if (lo.x > hi.x) lo = hi = Vec3();
+  centre_ = (lo + hi) * 0.5;
+  offset_ = 1e-5 * std::max(length(hi - lo), 1e-30);
+  vertices_.resize(3 * nv + 1);  // Embree reads 16 bytes at a time: one spare float at the end
+  for (size_t i = 0; i < nv; ++i)
+    for (int k = 0; k < 3; ++k) vertices_[3 * i + k] = float(double(scene.positions[3 * i + k]) - centre_[k]);
+
+  scene_ = rtcNewScene(device);
+  if (!scene_) fail(PPRT_ERROR_EMBREE, "rtcNewScene failed");
+  rtcSetSceneBuildQuality(scene_, RTC_BUILD_QUALITY_HIGH);
+  RTCGeometry geom = rtcNewGeometry(device, RTC_GEOMETRY_TYPE_TRIANGLE);
+  rtcSetSharedGeometryBuffer(geom, RTC_BUFFER_TYPE_VERTEX, 0, RTC_FORMAT_FLOAT3, vertices_.data(), 0,
+                             3 * sizeof(float), nv);
+  rtcSetSharedGeometryBuffer(geom, RTC_BUFFER_TYPE_INDEX, 0, RTC_FORMAT_UINT3, scene.triangles.data(), 0,
+                             3 * sizeof(uint32_t), scene.triangleCount());
+  rtcCommitGeometry(geom);
+  rtcAttachGeometry(scene_, geom);
+  rtcReleaseGeometry(geom);
+  rtcCommitScene(scene_);
+  RTCError err = rtcGetDeviceError(device);
+  if (err != RTC_ERROR_NONE) fail(PPRT_ERROR_EMBREE, "Embree scene build failed (error " + std::to_string(int(err)) + ")");
+}
+
+SceneBvh::~SceneBvh() {
+  if (scene_) rtcReleaseScene(scene_);
+}
+
+size_t Visibility::bytes() const {
+  return rowStart.size() * sizeof(uint64_t) + entries.size() * sizeof(OccludedEntry) +
+         occludedMask.size() * sizeof(uint32_t) + A.rowVertex.size() * 4 + A.rowPtr.size() * 4 +
+         A.cols.size() * 4 + A.vals.size() * 4;
+}
+
+namespace {
+
+// What one worker produces for a contiguous block of vertices; blocks are joined in order, so the
+// result does not depend on the number of threads or the schedule.
+struct Block {
+  std::vector<uint32_t> entryCount;  // per vertex of the block
+  std::vector<OccludedEntry> entries;
+  SparseRows A;
+  int64_t traced = 0, reused = 0, below = 0, occluded = 0, back = 0;
+};
+
+constexpr size_t kBlockVertices = 64;
+
+}  // namespace
+
+Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const VisibilityOptions& options) {
+  Timer timer;
+  const CellLevel& cl = cellLevel(options.level);
+  const Visibility* prev = options.previous;
+  if (prev && (prev->level != options.level - 1 || prev->rowStart.size() != scene.vertexCount() + 1))
+    fail(PPRT_ERROR_INVALID_OPERATION, "visibility reuse needs the previous level of the same scene");
+
+  const size_t nv = scene.vertexCount();
+  const int64_t cells = cl.count;
+  Visibility vis;
+  vis.level = options.level;
+  vis.cells = cells;
+  vis.wordsPerRow = uint32_t((cells + 31) / 32);
+  vis.occludedMask.assign(nv * vis.wordsPerRow, 0u);
+
+  const size_t nblocks = (nv + kBlockVertices - 1) / kBlockVertices;
+  std::vector<Block> blocks(nblocks);
+  std::atomic<size_t> nextBlock{0};
+  std::atomic<int64_t> verticesDone{0};
+  std::atomic<bool> cancelled{false};
+  const Vec3 centre = bvh.centre();
+  const double offset = bvh.rayOffset();
+  const float* pos = scene.positions.data();
+  const float* nrm = scene.normals.data();
+  const uint32_t* tri = scene.triangles.data();
+
+  auto work = [&]() {
+    RTCIntersectContext ctx;
+    std::vector<std::pair<uint32_t, float>> pairs;
+    for (;;) {
+      size_t b = nextBlock.fetch_add(1);
+      if (b >= nblocks || cancelled.load(std::memory_order_relaxed)) return;
+      Block& blk = blocks[b];
+      size_t v0 = b * kBlockVertices, v1 = std::min(nv, v0 + kBlockVertices);
+      blk.entryCount.assign(v1 - v0, 0);
+      for (size_t v = v0; v < v1; ++v) {
+        Vec3 n(nrm[3 * v], nrm[3 * v + 1], nrm[3 * v + 2]);
+        if ((!scene.referenced.empty() && !scene.referenced[v]) || dot(n, n) == 0) continue;
+        Vec3 p(pos[3 * v] - centre.x, pos[3 * v + 1] - centre.y, pos[3 * v + 2] - centre.z);
+        Vec3 origin = p + n * offset;
+        const OccludedEntry* pe = nullptr;
+        const OccludedEntry* pend = nullptr;
+        if (prev) {
+          pe = prev->entries.data() + prev->rowStart[v];
+          pend = prev->entries.data() + prev->rowStart[v + 1];
+        }
+        uint32_t* mask = vis.occludedMask.data() + v * vis.wordsPerRow;
+        size_t firstEntry = blk.entries.size();
+        pairs.clear();
+        for (int64_t j = 0; j < cells; ++j) {
+          if (options.skipHorizon && cellBelowHorizon(cl, j, n)) {
+            ++blk.below;
+            continue;
+          }
+          const Vec3 dir = traceDirection(cl.samples[j], n);
+          OccludedEntry e{uint32_t(j), 0, 0, 0};
+          bool hit = false;
+          if (prev && !cl.isNewSample(j)) {
+            // The same sample, moved the same way: the parent cell's ray is this cell's ray.
+            uint32_t parent = uint32_t(j / 4);
+            while (pe < pend && pe->cell < parent) ++pe;
+            if (pe < pend && pe->cell == parent) {
+              hit = true;
+              e.prim = pe->prim;
+              e.u = pe->u;
+              e.v = pe->v;
+            }
+            ++blk.reused;
+          } else {
+            RTCRayHit rh;
+            rh.ray.org_x = float(origin.x);
+            rh.ray.org_y = float(origin.y);
+            rh.ray.org_z = float(origin.z);
+            rh.ray.dir_x = float(dir.x);
+            rh.ray.dir_y = float(dir.y);
+            rh.ray.dir_z = float(dir.z);
+            rh.ray.tnear = 0.0f;
+            rh.ray.tfar = std::numeric_limits<float>::infinity();
+            rh.ray.mask = 0xffffffffu;
+            rh.ray.flags = 0;
+            rh.ray.time = 0.0f;
+            rh.hit.geomID = RTC_INVALID_GEOMETRY_ID;
+            rh.hit.instID[0] = RTC_INVALID_GEOMETRY_ID;
+            rtcInitIntersectContext(&ctx);
+            rtcIntersect1(bvh.handle(), &ctx, &rh);
+            ++blk.traced;
+            if (rh.hit.geomID != RTC_INVALID_GEOMETRY_ID) {
+              hit = true;
+              e.u = rh.hit.u;
+              e.v = rh.hit.v;
+              // One-sided surfaces, judged by the shading normal at the hit (DESIGN §1).
+              const uint32_t* t = tri + 3 * size_t(rh.hit.primID);
+              double w0 = 1.0 - e.u - e.v;
+              Vec3 sn = Vec3(nrm[3 * t[0]], nrm[3 * t[0] + 1], nrm[3 * t[0] + 2]) * w0 +
+                        Vec3(nrm[3 * t[1]], nrm[3 * t[1] + 1], nrm[3 * t[1] + 2]) * e.u +
+                        Vec3(nrm[3 * t[2]], nrm[3 * t[2] + 1], nrm[3 * t[2] + 2]) * e.v;
+              e.prim = dot(sn, dir) < 0 ? rh.hit.primID : kBackFace;
+            }
+          }
+          if (!hit) continue;
+          mask[j >> 5] |= 1u << (j & 31);
+          ++blk.occluded;
+          blk.entries.push_back(e);
+          if (e.prim == kBackFace) {
+            ++blk.back;
+            continue;
+          }
+          float w = float(clippedCosine(cl, j, n) / kPi);
+          const uint32_t* t = tri + 3 * size_t(e.prim);
+          pairs.emplace_back(t[0], w * (1.0f - e.u - e.v));
+          pairs.emplace_back(t[1], w * e.u);
+          pairs.emplace_back(t[2], w * e.v);
+        }
+        blk.entryCount[v - v0] = uint32_t(blk.entries.size() - firstEntry);
+        if (!pairs.empty()) {
+          // Merge duplicates: many rays of a vertex hit the same triangles.
+          blk.A.nnzBeforeMerge += int64_t(pairs.size());
+          std::sort(pairs.begin(), pairs.end(),
+                    [](const std::pair<uint32_t, float>& a, const std::pair<uint32_t, float>& b) { return a.first < b.first; });
+          blk.A.rowVertex.push_back(uint32_t(v));
+          for (size_t i = 0; i < pairs.size();) {
+            uint32_t col = pairs[i].first;
+            double sum = 0;
+            for (; i < pairs.size() && pairs[i].first == col; ++i) sum += pairs[i].second;
+            blk.A.cols.push_back(col);
+            blk.A.vals.push_back(float(sum));
+          }
+          blk.A.rowPtr.push_back(uint32_t(blk.A.cols.size()));
+        }
+      }
+      verticesDone.fetch_add(int64_t(v1 - v0));
+    }
+  };
+
+  int nthreads = std::max(1, options.threads);
+  std::vector<std::thread> pool;
+  for (int t = 1; t < nthreads; ++t) pool.emplace_back(work);
+  if (options.progress) {
+    // The calling thread reports progress while the pool traces.
+    std::atomic<bool> finished{false};
+    std::thread last([&] {
+      work();
+      finished = true;
+    });
+    while (!finished.load()) {
+      if (!options.progress(verticesDone.load(), int64_t(nv))) {
+        cancelled = true;
+        break;
+      }
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
+    last.join();
+  } else {
+    work();
+  }
+  for (auto& t : pool) t.join();
+  if (cancelled) fail(PPRT_ERROR_CANCELLED, "bake cancelled during ray tracing");
+  if (options.progress) options.progress(int64_t(nv), int64_t(nv));
+  vis.traceMs = timer.ms();
+
+  // Join the blocks in vertex order.
+  Timer mergeTimer;
+  size_t totalEntries = 0, totalRows = 0, totalNnz = 0;
+  for (auto& b : blocks) {
+    totalEntries += b.entries.size();
+    totalRows += b.A.rows();
+    totalNnz += b.A.nnz();
+  }
+  if (totalNnz >= 0xffffffffull) fail(PPRT_ERROR_OUT_OF_MEMORY, "IR operator exceeds 2^32 non-zeros; use a lower level");
+  vis.rowStart.assign(nv + 1, 0);
+  vis.entries.reserve(totalEntries);
+  vis.A.rowVertex.reserve(totalRows);
+  vis.A.rowPtr.reserve(totalRows + 1);
+  vis.A.cols.reserve(totalNnz);
+  vis.A.vals.reserve(totalNnz);
+  size_t v = 0;
+  for (auto& b : blocks) {
+    for (uint32_t c : b.entryCount) {
+      vis.rowStart[v + 1] = vis.rowStart[v] + c;
+      ++v;
+    }
+    vis.entries.insert(vis.entries.end(), b.entries.begin(), b.entries.end());
+    uint32_t base = uint32_t(vis.A.cols.size());
+    vis.A.rowVertex.insert(vis.A.rowVertex.end(), b.A.rowVertex.begin(), b.A.rowVertex.end());
+    for (size_t r = 1; r < b.A.rowPtr.size(); ++r) vis.A.rowPtr.push_back(base + b.A.rowPtr[r]);
+    vis.A.cols.insert(vis.A.cols.end(), b.A.cols.begin(), b.A.cols.end());
+    vis.A.vals.insert(vis.A.vals.end(), b.A.vals.begin(), b.A.vals.end());
+    vis.A.nnzBeforeMerge += b.A.nnzBeforeMerge;
+    vis.raysTraced += b.traced;
+    vis.raysReused += b.reused;
+    vis.cellsBelowHorizon += b.below;
+    vis.occludedRays += b.occluded;
+    vis.backFaceHits += b.back;
+    b = Block();
+  }
+  for (size_t i = 0; i < nv; ++i)
+    if (vis.rowStart[i + 1] > vis.rowStart[i]) ++vis.rowsWithOcclusion;
+  vis.mergeMs = mergeTimer.ms();
+  return vis;
+}
+
+} // namespace pprt

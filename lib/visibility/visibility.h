@@ -1,0 +1,82 @@
+// Visibility (DESIGN §1-§2): Embree rays from every referenced vertex over a level's cells, only for
+// cells above the horizon, multithreaded over vertices. Produces the sparse intersection matrix I
+// (occluded entries only), the occlusion bit mask the DS kernel reads, and the merged IR operator A.
+#pragma once
+#include <embree3/rtcore.h>
+
+#include <atomic>
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <vector>
+
+#include "scene/scene.h"
+#include "sphere/cells.h"
+
+namespace pprt {
+
+// Embree BVH of a scene's kept triangles, centred on the bounding box (precision far from the origin).
+class SceneBvh {
+public:
+  SceneBvh(RTCDevice device, const SceneData& scene);
+  ~SceneBvh();
+  SceneBvh(const SceneBvh&) = delete;
+  SceneBvh& operator=(const SceneBvh&) = delete;
+  RTCScene handle() const { return scene_; }
+  Vec3 centre() const { return centre_; }
+  double rayOffset() const { return offset_; }  // scene-relative: 1e-5 of the diagonal
+
+private:
+  RTCScene scene_ = nullptr;
+  std::vector<float> vertices_;  // centred, 3 per vertex plus Embree's padding
+  Vec3 centre_;
+  double offset_ = 0;
+};
+
+// One occluded (vertex, cell) of I. prim = the hit triangle, or kBackFace when the hit surface faces
+// away (it occludes and reflects nothing: surfaces are one-sided, judged by the shading normal).
+struct OccludedEntry {
+  uint32_t cell;
+  uint32_t prim;
+  float u, v;  // Embree barycentrics: hit = (1-u-v) p0 + u p1 + v p2
+};
+constexpr uint32_t kBackFace = 0xffffffffu;
+
+// CSR sparse matrix over the rows that have entries (a vertex with no front-facing occluded ray has
+// no row): A(rowVertex[r], cols[e]) = vals[e] for e in rowPtr[r]..rowPtr[r+1].
+struct SparseRows {
+  std::vector<uint32_t> rowVertex;
+  std::vector<uint32_t> rowPtr{0};
+  std::vector<uint32_t> cols;
+  std::vector<float> vals;
+  int64_t nnzBeforeMerge = 0;
+  size_t rows() const { return rowVertex.size(); }
+  size_t nnz() const { return cols.size(); }
+};
+
+struct VisibilityOptions {
+  int level = 4;
+  int threads = 1;
+  bool skipHorizon = true;  // no rays for cells with F = 0
+  const struct Visibility* previous = nullptr;  // level-1 result whose rays are reused, or null
+  // Progress: (vertices done, total); return false to cancel (throws CANCELLED).
+  std::function<bool(int64_t, int64_t)> progress;
+};
+
+struct Visibility {
+  int level = 0;
+  int64_t cells = 0;
+  std::vector<uint64_t> rowStart;        // vertices + 1, into entries (I is CSR over all vertices)
+  std::vector<OccludedEntry> entries;    // sorted by cell within a vertex
+  uint32_t wordsPerRow = 0;
+  std::vector<uint32_t> occludedMask;    // bit (v, j) set when the ray of (v, j) is blocked
+  SparseRows A;                          // merged IR operator, weights F(N, j)/pi * barycentric
+  int64_t raysTraced = 0, raysReused = 0, cellsBelowHorizon = 0, occludedRays = 0, backFaceHits = 0;
+  int64_t rowsWithOcclusion = 0;
+  double traceMs = 0, mergeMs = 0;
+  size_t bytes() const;
+};
+
+Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const VisibilityOptions& options);
+
+} // namespace pprt
