@@ -2,7 +2,9 @@
 // implementation, determinism, skips.
 #include <catch2/catch.hpp>
 
+#include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <numeric>
 
 #include "sphere/cells.h"
@@ -60,4 +62,192 @@ TEST_CASE("a convex mesh under a constant sky gives rho * L0 at every level", "[
       CHECK(worst < 1e-5);
     }
   }
+}
+
+TEST_CASE("a closed box seen from inside receives nothing from the sky", "[transport]") {
+  SceneData s = pprt_test::toScene(pprt_test::box(2.0, 4, /*inward=*/true), 0.9f);
+  for (int level : {0, 2, 3}) {
+    BakeResult r = bake(s, level, 8);
+    const LevelReport& rep = r.levels[0];
+    CHECK(rep.occludedRays == rep.raysTraced);  // every ray hits a wall
+    CHECK(rep.irRows > 0);
+    std::vector<float> t = readAll(*r.transport);
+    CHECK(*std::max_element(t.begin(), t.end()) == 0.0f);
+    std::vector<float> rgb = relightHost(*r.transport, constantLight(level, 5.0f, 5.0f, 5.0f));
+    CHECK(*std::max_element(rgb.begin(), rgb.end()) == 0.0f);
+  }
+}
+
+namespace {
+
+// Host double-precision DS: T0 = rho/pi * V * F.
+std::vector<double> hostDs(const SceneData& s, const Visibility& vis, int channels) {
+  const CellLevel& cl = cellLevel(vis.level);
+  size_t nv = s.vertexCount(), cells = size_t(cl.count);
+  std::vector<double> t(size_t(channels) * nv * cells, 0.0);
+  for (size_t v = 0; v < nv; ++v) {
+    Vec3 n(s.normals[3 * v], s.normals[3 * v + 1], s.normals[3 * v + 2]);
+    if (dot(n, n) == 0) continue;
+    for (size_t j = 0; j < cells; ++j) {
+      bool blocked = (vis.occludedMask[v * vis.wordsPerRow + j / 32] >> (j % 32)) & 1u;
+      if (blocked) continue;
+      double f = clippedCosine(cl, int64_t(j), n) / kPi;
+      for (int c = 0; c < channels; ++c) t[(c * nv + v) * cells + j] = s.albedo[3 * v + c] * f;
+    }
+  }
+  return t;
+}
+
+// One host IR bounce in double: out = diag(rho) A in.
+std::vector<double> hostBounce(const SceneData& s, const Visibility& vis, const std::vector<double>& in, int channels) {
+  size_t nv = s.vertexCount(), cells = size_t(vis.cells);
+  std::vector<double> out(in.size(), 0.0);
+  const SparseRows& A = vis.A;
+  for (size_t r = 0; r < A.rows(); ++r) {
+    uint32_t v = A.rowVertex[r];
+    for (int c = 0; c < channels; ++c) {
+      double* dst = &out[(c * nv + v) * cells];
+      for (uint32_t e = A.rowPtr[r]; e < A.rowPtr[r + 1]; ++e) {
+        const double* src = &in[(c * nv + A.cols[e]) * cells];
+        for (size_t j = 0; j < cells; ++j) dst[j] += double(A.vals[e]) * src[j];
+      }
+      for (size_t j = 0; j < cells; ++j) dst[j] *= s.albedo[3 * v + c];
+    }
+  }
+  return out;
+}
+
+SceneData sphereOnPlane(bool rgb) {
+  Mesh m = pprt_test::merge(pprt_test::plane(2.0, 10), pprt_test::translate(pprt_test::icosphere(2, 0.6), 0.0, 0.65, 0.0));
+  SceneData s = pprt_test::toScene(m, 0.8f);
+  if (rgb)
+    for (size_t v = 0; v < s.vertexCount(); ++v) {
+      s.albedo[3 * v + 1] = 0.5f;
+      s.albedo[3 * v + 2] = 0.2f + 0.6f * float(v % 7) / 7.0f;
+    }
+  return s;
+}
+
+}  // namespace
+
+TEST_CASE("the OpenCL DS, IR and relight kernels equal a double-precision host implementation", "[transport][kernel]") {
+  for (bool rgb : {false, true}) {
+    SceneData s = sphereOnPlane(rgb);
+    const int level = 2, bounces = 3, channels = rgb ? 3 : 1;
+    auto dev = testDevice();
+    SceneBvh bvh(dev->embree(), s);
+    VisibilityOptions vo;
+    vo.level = level;
+    vo.threads = 2;
+    Visibility vis = computeVisibility(s, bvh, vo);
+    REQUIRE(vis.A.nnz() > 0);
+    std::vector<double> host = hostDs(s, vis, channels), term = host;
+    for (int b = 1; b <= bounces; ++b) {
+      term = hostBounce(s, vis, term, channels);
+      for (size_t i = 0; i < host.size(); ++i) host[i] += term[i];
+    }
+    BakeResult r = bake(s, level, bounces, /*adaptive=*/false);
+    REQUIRE(r.transport->channels == uint32_t(channels));
+    REQUIRE(r.levels[0].bouncesRun == bounces);
+    std::vector<float> dev_t = readAll(*r.transport);
+    REQUIRE(dev_t.size() == host.size());
+    // Relative to each entry, with a floor of 1e-5 of the cell's unshadowed weight: F in float on the
+    // device differs from double by ~1e-5 of the cell's solid angle on thin horizon slivers.
+    const CellLevel& cl = cellLevel(level);
+    size_t nv = s.vertexCount(), cells = size_t(cl.count), bad = 0;
+    double worst = 0;
+    for (size_t i = 0; i < host.size(); ++i) {
+      size_t j = i % cells;
+      double floorTol = 1e-5 * cl.solidAngle[j] / kPi;
+      double err = std::fabs(double(dev_t[i]) - host[i]);
+      worst = std::max(worst, err / std::max(std::fabs(host[i]), 1e-30));
+      if (err > 1e-5 * std::fabs(host[i]) + floorTol) ++bad;
+    }
+    INFO("rgb " << rgb << " worst relative " << worst);
+    CHECK(bad == 0);
+
+    // Relight: kernel vs host double with a random light.
+    std::vector<float> light(3 * cells);
+    for (size_t i = 0; i < light.size(); ++i) light[i] = float(0.1 + std::fmod(i * 0.618034, 1.0) * 3.0);
+    std::vector<float> rgbOut = relightHost(*r.transport, light);
+    double worstRelight = 0;
+    for (size_t v = 0; v < nv; ++v)
+      for (int c = 0; c < 3; ++c) {
+        double sum = 0;
+        int src = channels == 1 ? 0 : c;
+        for (size_t j = 0; j < cells; ++j) sum += double(dev_t[(src * nv + v) * cells + j]) * light[3 * j + c];
+        worstRelight = std::max(worstRelight, std::fabs(rgbOut[3 * v + c] - sum) / std::max(sum, 1e-6));
+      }
+    CHECK(worstRelight < 1e-5);
+  }
+}
+
+TEST_CASE("shadowed transport never exceeds the unshadowed one; bounces add energy that shrinks like rho^b",
+          "[transport]") {
+  SceneData s = sphereOnPlane(false);
+  const int level = 2;
+  const CellLevel& cl = cellLevel(level);
+  size_t nv = s.vertexCount(), cells = size_t(cl.count);
+  std::vector<std::vector<float>> totals;
+  for (int b = 0; b <= 4; ++b) totals.push_back(readAll(*bake(s, level, b, /*adaptive=*/false).transport));
+  // Direct part bounded by the unshadowed rho/pi F.
+  for (size_t v = 0; v < nv; ++v) {
+    Vec3 n(s.normals[3 * v], s.normals[3 * v + 1], s.normals[3 * v + 2]);
+    for (size_t j = 0; j < cells; ++j)
+      REQUIRE(totals[0][v * cells + j] <= 0.8 * (clippedCosine(cl, int64_t(j), n) + 2e-5 * cl.solidAngle[j]) / kPi);
+  }
+  // T_b = total(b) - total(b-1): non-negative, and max row sum shrinks by at least rho per bounce.
+  double previousNorm = 0;
+  for (int b = 0; b <= 4; ++b) {
+    double norm = 0;
+    for (size_t v = 0; v < nv; ++v) {
+      double row = 0;
+      for (size_t j = 0; j < cells; ++j) {
+        double term = totals[size_t(b)][v * cells + j] - (b ? totals[size_t(b) - 1][v * cells + j] : 0.0f);
+        REQUIRE(term >= -1e-7);
+        row += term;
+      }
+      norm = std::max(norm, row);
+    }
+    if (b > 0) {
+      INFO("bounce " << b << ": " << norm << " vs previous " << previousNorm);
+      CHECK(norm > 0);
+      CHECK(norm <= 0.8 * previousNorm * (1 + 1e-4));
+    }
+    previousNorm = norm;
+  }
+}
+
+TEST_CASE("results are bit-identical with 1 and 2 threads and across runs", "[transport]") {
+  SceneData s = sphereOnPlane(true);
+  std::vector<float> a = readAll(*bake(s, 3, 2, true, 1).transport);
+  std::vector<float> b = readAll(*bake(s, 3, 2, true, 2).transport);
+  std::vector<float> c = readAll(*bake(s, 3, 2, true, 2).transport);
+  REQUIRE(a.size() == b.size());
+  CHECK(std::memcmp(a.data(), b.data(), a.size() * sizeof(float)) == 0);
+  CHECK(std::memcmp(b.data(), c.data(), b.size() * sizeof(float)) == 0);
+}
+
+TEST_CASE("skips: horizon cells are not traced, grey is one channel, unoccluded rows get no IR", "[transport][skip]") {
+  SceneData s = sphereOnPlane(false);
+  BakeOptions o;
+  o.level = 2;
+  o.bounces = 2;
+  BakeResult skip = runBake(testDevice(), std::make_shared<SceneData>(s), o, {});
+  o.skipHorizon = false;
+  o.skipGrey = false;
+  BakeResult full = runBake(testDevice(), std::make_shared<SceneData>(s), o, {});
+  const LevelReport &a = skip.levels[0], &b = full.levels[0];
+  CHECK(a.cellsBelowHorizon > 0);
+  CHECK(b.cellsBelowHorizon == 0);
+  CHECK(a.raysTraced + a.cellsBelowHorizon == b.raysTraced);
+  CHECK(a.channels == 1);
+  CHECK(b.channels == 3);
+  // The plane's far vertices see no occluder: they have no IR row.
+  CHECK(a.irRows < int64_t(s.vertexCount()));
+  CHECK(a.irRows == a.rowsWithOcclusion - 0);
+  // Same relit answer either way (tracing below-horizon cells only adds zero-weight entries).
+  std::vector<float> light = constantLight(2, 1.0f, 0.5f, 0.25f);
+  std::vector<float> ra = relightHost(*skip.transport, light), rb = relightHost(*full.transport, light);
+  for (size_t i = 0; i < ra.size(); ++i) REQUIRE(ra[i] == Approx(rb[i]).epsilon(1e-5).margin(1e-7));
 }

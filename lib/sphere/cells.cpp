@@ -116,6 +116,8 @@ std::unique_ptr<CellLevel> buildLevel(int level) {
   const int64_t perFace = int64_t(n) * n;
   cl->corners.resize(size_t(cl->count) * 4);
   cl->cornersF.resize(size_t(cl->count) * 12);
+  cl->vectorIrradiance.resize(size_t(cl->count) * 3);
+  cl->vectorIrradianceF.resize(size_t(cl->count) * 3);
   cl->solidAngle.resize(size_t(cl->count));
   cl->samples.resize(size_t(cl->count));
   cl->sampleRank.assign(size_t(cl->count), UINT32_MAX);
@@ -137,6 +139,24 @@ std::unique_ptr<CellLevel> buildLevel(int level) {
           cl->cornersF[size_t(12 * j + 3 * k + 0)] = float(c.x);
           cl->cornersF[size_t(12 * j + 3 * k + 1)] = float(c.y);
           cl->cornersF[size_t(12 * j + 3 * k + 2)] = float(c.z);
+        }
+        {
+          // Vector irradiance, the unclipped Lambert sum, oriented outward (toward the cell).
+          Vec3 w, centroid;
+          for (int k = 0; k < 4; ++k) {
+            const Vec3& a = cl->corners[size_t(4 * j + k)];
+            const Vec3& b = cl->corners[size_t(4 * j + (k + 1) % 4)];
+            Vec3 c = cross(a, b - a);
+            double sc = length(c);
+            w += c * (sc > 0 ? std::atan2(sc, dot(a, b)) / sc : 1.0);
+            centroid += a;
+          }
+          w = w * 0.5;
+          if (dot(w, centroid) < 0) w = -w;
+          for (int k = 0; k < 3; ++k) {
+            cl->vectorIrradiance[size_t(3 * j + k)] = w[k];
+            cl->vectorIrradianceF[size_t(3 * j + k)] = float(w[k]);
+          }
         }
         // The cell is the central projection of its face-plane rectangle: the exact solid angle of
         // that rectangle, by inclusion-exclusion of corner-anchored ones.
@@ -199,6 +219,17 @@ double clippedCosine(const CellLevel& cells, int64_t cell, const Vec3& normal) {
     c[3 * k + 2] = v.z;
   }
   return pprt_clipped_cosine<double>(c, normal.x, normal.y, normal.z);
+}
+
+Horizon horizonClass(const CellLevel& cells, int64_t cell, const Vec3& normal) {
+  int above = 0, below = 0;
+  for (int k = 0; k < 4; ++k) {
+    double d = dot(cells.corners[size_t(4 * cell + k)], normal);
+    above += d > 0;
+    below += d < 0;
+  }
+  if (above == 0) return Horizon::Below;
+  return below == 0 ? Horizon::Above : Horizon::Straddles;
 }
 
 bool cellBelowHorizon(const CellLevel& cells, int64_t cell, const Vec3& normal) {

@@ -37,6 +37,10 @@ struct CellLevel {
   std::vector<uint32_t> sampleRank;  // index of the cell's sample in its face's sequence
   std::vector<double> solidAngle;    // exact; sums to 4*pi
   std::vector<float> cornersF;       // corners as float, 12 per cell, for the kernels
+  // W_j = integral over the cell of w dw (Lambert's vector form), 3 per cell: for a cell wholly
+  // above the horizon F(N, j) = N . W_j, a dot product instead of a clipped polygon.
+  std::vector<double> vectorIrradiance;
+  std::vector<float> vectorIrradianceF;
   // A sample is new at this level (not a sample of level-1) iff sampleRank >= 4^(level-1).
   bool isNewSample(int64_t cell) const { return level == 0 || sampleRank[cell] >= (1u << (2 * (level - 1))); }
 };
@@ -45,6 +49,10 @@ const CellLevel& cellLevel(int level);
 // F(N, j) = integral over cell j of max(0, w.N) dw, exact (Lambert's formula on the cell clipped at
 // the horizon). Same formula as the kernels (kernels/pprt_shared.h), here in double.
 double clippedCosine(const CellLevel& cells, int64_t cell, const Vec3& normal);
+// Where the cell lies relative to the horizon of normal: wholly below (F = 0), straddling (F needs
+// the clipped polygon), or wholly above (F = N . W_j).
+enum class Horizon { Below, Straddles, Above };
+Horizon horizonClass(const CellLevel& cells, int64_t cell, const Vec3& normal);
 // True iff the cell lies wholly below the horizon of normal (F == 0): no ray is needed.
 bool cellBelowHorizon(const CellLevel& cells, int64_t cell, const Vec3& normal);
 // The direction traced for a cell: its sample, moved along the great circle toward the normal until

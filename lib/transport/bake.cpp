@@ -19,12 +19,12 @@ struct ClBuffer {
   ClBuffer() = default;
   ClBuffer(cl_context ctx, cl_mem_flags flags, size_t bytes, void* host = nullptr) {
     cl_int s = CL_SUCCESS;
-    mem = clCreateBuffer(ctx, flags, std::max<size_t>(bytes, 16), bytes ? host : nullptr, &s);
-    if (!bytes && host) {
-      // An empty input: a placeholder buffer so the kernel still gets a valid argument.
-      clReleaseMemObject(mem);
-      mem = clCreateBuffer(ctx, flags & ~(CL_MEM_USE_HOST_PTR | CL_MEM_COPY_HOST_PTR), 16, nullptr, &s);
+    if (bytes == 0) {
+      // An empty input: a placeholder so the kernel still gets a valid argument.
+      flags &= ~cl_mem_flags(CL_MEM_USE_HOST_PTR | CL_MEM_COPY_HOST_PTR);
+      host = nullptr;
     }
+    mem = clCreateBuffer(ctx, flags, std::max<size_t>(bytes, 16), host, &s);
     checkCL(s, "clCreateBuffer");
   }
   ~ClBuffer() {
@@ -142,16 +142,25 @@ std::shared_ptr<Transport> shadeLevel(const std::shared_ptr<ClDevice>& dev, cons
   cl_context ctx = dev->context();
 
   Timer ds;
-  ClBuffer bNormals, bAlbedo, bCorners, bMask;
+  ClBuffer bNormals, bAlbedo, bCorners, bVector, bMask, bStraddleStart, bStraddleCells;
   cl_mem normals = inputBuffer(ctx, scene.normals, bNormals);
   cl_mem albedo = inputBuffer(ctx, scene.albedo, bAlbedo);
   cl_mem corners = inputBuffer(ctx, cl.cornersF, bCorners);
+  cl_mem vectorIrradiance = inputBuffer(ctx, cl.vectorIrradianceF, bVector);
   cl_mem mask = inputBuffer(ctx, vis.occludedMask, bMask);
+  cl_mem straddleStart = inputBuffer(ctx, vis.straddleStart, bStraddleStart);
+  cl_mem straddleCells = inputBuffer(ctx, vis.straddleCells, bStraddleCells);
   cl_kernel kds = dev->kernel("pprt_ds");
-  setArgs(kds, 0, t->buffer, cells, nv, channels, normals, albedo, corners, mask, vis.wordsPerRow);
+  setArgs(kds, 0, t->buffer, cells, nv, channels, normals, albedo, vectorIrradiance, mask, vis.wordsPerRow);
   size_t global[2] = {roundUp(cells, kDsGroup), nv};
   size_t local[2] = {kDsGroup, 1};
   if (nv > 0) checkCL(clEnqueueNDRangeKernel(q, kds, 2, nullptr, global, local, 0, nullptr, nullptr), "pprt_ds");
+  // The in-order queue runs this after pprt_ds, so its exact values overwrite the dot products.
+  cl_kernel kh = dev->kernel("pprt_ds_horizon");
+  setArgs(kh, 0, t->buffer, cells, nv, channels, normals, albedo, corners, mask, vis.wordsPerRow, straddleStart,
+          straddleCells);
+  size_t gh = roundUp(std::max<uint32_t>(nv, 1), kRowGroup), lh = kRowGroup;
+  if (nv > 0) checkCL(clEnqueueNDRangeKernel(q, kh, 1, nullptr, &gh, &lh, 0, nullptr, nullptr), "pprt_ds_horizon");
   checkCL(clFinish(q), "clFinish (DS)");
   rep.dsMs = ds.ms();
 

@@ -28,6 +28,31 @@ SceneBvh::SceneBvh(RTCDevice device, const SceneData& scene) {
   for (size_t i = 0; i < nv; ++i)
     for (int k = 0; k < 3; ++k) vertices_[3 * i + k] = float(double(scene.positions[3 * i + k]) - centre_[k]);
 
+  // Inset toward the 1-ring: the tangential part of (mean of incident triangle centroids - p),
+  // scaled to the offset; then lifted by the offset along the normal.
+  origins_.assign(3 * nv, 0.0);
+  std::vector<double> ring(4 * nv, 0.0);  // centroid sum (3) and count
+  for (size_t t = 0; t < scene.triangleCount(); ++t) {
+    const uint32_t* f = &scene.triangles[3 * t];
+    for (int k = 0; k < 3; ++k) {
+      double c = (double(scene.positions[3 * f[0] + k]) + scene.positions[3 * f[1] + k] + scene.positions[3 * f[2] + k]) / 3.0;
+      for (int i = 0; i < 3; ++i) ring[4 * f[i] + k] += c;
+    }
+    for (int i = 0; i < 3; ++i) ring[4 * f[i] + 3] += 1.0;
+  }
+  for (size_t v = 0; v < nv; ++v) {
+    Vec3 p(scene.positions[3 * v], scene.positions[3 * v + 1], scene.positions[3 * v + 2]);
+    Vec3 n(scene.normals[3 * v], scene.normals[3 * v + 1], scene.normals[3 * v + 2]);
+    Vec3 o = p - centre_ + n * offset_;
+    if (ring[4 * v + 3] > 0) {
+      Vec3 d = Vec3(ring[4 * v], ring[4 * v + 1], ring[4 * v + 2]) / ring[4 * v + 3] - p;
+      d = d - n * dot(d, n);
+      if (dot(d, d) > 0) o += normalize(d) * offset_;
+    }
+    origins_[3 * v] = o.x;
+    origins_[3 * v + 1] = o.y;
+    origins_[3 * v + 2] = o.z;
+  }
   scene_ = rtcNewScene(device);
   if (!scene_) fail(PPRT_ERROR_EMBREE, "rtcNewScene failed");
   rtcSetSceneBuildQuality(scene_, RTC_BUILD_QUALITY_HIGH);
@@ -50,7 +75,8 @@ SceneBvh::~SceneBvh() {
 
 size_t Visibility::bytes() const {
   return rowStart.size() * sizeof(uint64_t) + entries.size() * sizeof(OccludedEntry) +
-         occludedMask.size() * sizeof(uint32_t) + A.rowVertex.size() * 4 + A.rowPtr.size() * 4 +
+         occludedMask.size() * sizeof(uint32_t) + straddleCells.size() * 4 + straddleStart.size() * 4 +
+         A.rowVertex.size() * 4 + A.rowPtr.size() * 4 +
          A.cols.size() * 4 + A.vals.size() * 4;
 }
 
@@ -61,6 +87,8 @@ namespace {
 struct Block {
   std::vector<uint32_t> entryCount;  // per vertex of the block
   std::vector<OccludedEntry> entries;
+  std::vector<uint32_t> straddleCount;  // per vertex of the block
+  std::vector<uint32_t> straddleCells;
   SparseRows A;
   int64_t traced = 0, reused = 0, below = 0, occluded = 0, back = 0;
 };
@@ -89,9 +117,6 @@ Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const 
   std::atomic<size_t> nextBlock{0};
   std::atomic<int64_t> verticesDone{0};
   std::atomic<bool> cancelled{false};
-  const Vec3 centre = bvh.centre();
-  const double offset = bvh.rayOffset();
-  const float* pos = scene.positions.data();
   const float* nrm = scene.normals.data();
   const uint32_t* tri = scene.triangles.data();
 
@@ -104,11 +129,11 @@ Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const 
       Block& blk = blocks[b];
       size_t v0 = b * kBlockVertices, v1 = std::min(nv, v0 + kBlockVertices);
       blk.entryCount.assign(v1 - v0, 0);
+      blk.straddleCount.assign(v1 - v0, 0);
       for (size_t v = v0; v < v1; ++v) {
         Vec3 n(nrm[3 * v], nrm[3 * v + 1], nrm[3 * v + 2]);
         if ((!scene.referenced.empty() && !scene.referenced[v]) || dot(n, n) == 0) continue;
-        Vec3 p(pos[3 * v] - centre.x, pos[3 * v + 1] - centre.y, pos[3 * v + 2] - centre.z);
-        Vec3 origin = p + n * offset;
+        const Vec3 origin = bvh.origin(v);
         const OccludedEntry* pe = nullptr;
         const OccludedEntry* pend = nullptr;
         if (prev) {
@@ -118,8 +143,11 @@ Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const 
         uint32_t* mask = vis.occludedMask.data() + v * vis.wordsPerRow;
         size_t firstEntry = blk.entries.size();
         pairs.clear();
+        size_t firstStraddle = blk.straddleCells.size();
         for (int64_t j = 0; j < cells; ++j) {
-          if (options.skipHorizon && cellBelowHorizon(cl, j, n)) {
+          Horizon side = horizonClass(cl, j, n);
+          if (side == Horizon::Straddles) blk.straddleCells.push_back(uint32_t(j));
+          if (options.skipHorizon && side == Horizon::Below) {
             ++blk.below;
             continue;
           }
@@ -183,6 +211,7 @@ Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const 
           pairs.emplace_back(t[2], w * e.v);
         }
         blk.entryCount[v - v0] = uint32_t(blk.entries.size() - firstEntry);
+        blk.straddleCount[v - v0] = uint32_t(blk.straddleCells.size() - firstStraddle);
         if (!pairs.empty()) {
           // Merge duplicates: many rays of a vertex hit the same triangles.
           blk.A.nnzBeforeMerge += int64_t(pairs.size());
@@ -239,6 +268,10 @@ Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const 
   }
   if (totalNnz >= 0xffffffffull) fail(PPRT_ERROR_OUT_OF_MEMORY, "IR operator exceeds 2^32 non-zeros; use a lower level");
   vis.rowStart.assign(nv + 1, 0);
+  vis.straddleStart.assign(nv + 1, 0);
+  size_t totalStraddle = 0;
+  for (auto& b : blocks) totalStraddle += b.straddleCells.size();
+  vis.straddleCells.reserve(totalStraddle);
   vis.entries.reserve(totalEntries);
   vis.A.rowVertex.reserve(totalRows);
   vis.A.rowPtr.reserve(totalRows + 1);
@@ -246,10 +279,11 @@ Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const 
   vis.A.vals.reserve(totalNnz);
   size_t v = 0;
   for (auto& b : blocks) {
-    for (uint32_t c : b.entryCount) {
-      vis.rowStart[v + 1] = vis.rowStart[v] + c;
-      ++v;
+    for (size_t i = 0; i < b.entryCount.size(); ++i, ++v) {
+      vis.rowStart[v + 1] = vis.rowStart[v] + b.entryCount[i];
+      vis.straddleStart[v + 1] = vis.straddleStart[v] + b.straddleCount[i];
     }
+    vis.straddleCells.insert(vis.straddleCells.end(), b.straddleCells.begin(), b.straddleCells.end());
     vis.entries.insert(vis.entries.end(), b.entries.begin(), b.entries.end());
     uint32_t base = uint32_t(vis.A.cols.size());
     vis.A.rowVertex.insert(vis.A.rowVertex.end(), b.A.rowVertex.begin(), b.A.rowVertex.end());

@@ -25,10 +25,15 @@ public:
   RTCScene handle() const { return scene_; }
   Vec3 centre() const { return centre_; }
   double rayOffset() const { return offset_; }  // scene-relative: 1e-5 of the diagonal
+  // Ray origin of a vertex (centred frame): lifted along its normal and moved the same distance
+  // toward the centroid of its triangles, so a vertex on a crease of unwelded geometry (a box's
+  // floor-wall edge with split vertices) starts inside its own face, not on the other face's plane.
+  Vec3 origin(size_t v) const { return {origins_[3 * v], origins_[3 * v + 1], origins_[3 * v + 2]}; }
 
 private:
   RTCScene scene_ = nullptr;
   std::vector<float> vertices_;  // centred, 3 per vertex plus Embree's padding
+  std::vector<double> origins_;  // 3 per vertex
   Vec3 centre_;
   double offset_ = 0;
 };
@@ -71,6 +76,10 @@ struct Visibility {
   uint32_t wordsPerRow = 0;
   std::vector<uint32_t> occludedMask;    // bit (v, j) set when the ray of (v, j) is blocked
   SparseRows A;                          // merged IR operator, weights F(N, j)/pi * barycentric
+  // Cells straddling each vertex's horizon (CSR over vertices): the DS kernel's dot-product
+  // F = N . W_j is exact everywhere else; these get the clipped polygon.
+  std::vector<uint32_t> straddleStart;   // vertices + 1
+  std::vector<uint32_t> straddleCells;
   int64_t raysTraced = 0, raysReused = 0, cellsBelowHorizon = 0, occludedRays = 0, backFaceHits = 0;
   int64_t rowsWithOcclusion = 0;
   double traceMs = 0, mergeMs = 0;

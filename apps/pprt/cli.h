@@ -1,0 +1,51 @@
+// Shared pieces of the pprt command-line tool. The CLI uses the public API only (pprt.h/pprt.hpp).
+#pragma once
+#include <CLI/CLI.hpp>
+
+#include <atomic>
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "pprt/pprt.hpp"
+
+namespace cli {
+
+// Every subcommand registers itself here; main() runs the chosen one. The callback returns the exit code.
+void addBakeCommand(CLI::App& app, std::function<int()>& run);
+void addRelightCommand(CLI::App& app, std::function<int()>& run);
+void addDemoCommand(CLI::App& app, std::function<int()>& run);
+void addBenchCommand(CLI::App& app, std::function<int()>& run);
+
+// Set by SIGINT/SIGTERM; progress callbacks return 0 (cancel) once it is set.
+extern std::atomic<bool> interrupted;
+void installSignalHandlers();
+
+struct Progress {
+  bool quiet = false;
+  bool tty = false;
+  double lastPrint = -1;
+  static int callback(void* user, int level, const char* stage, double done, double total);
+  void finish();
+};
+
+// Options shared by commands that read environments.
+struct EnvOptions {
+  std::string spec;
+  std::string layout = "auto";
+  double rotate = 0, scale = 1;
+  void add(CLI::App* cmd, bool required);
+  pprt::EnvironmentRef open(const pprt::DeviceRef& dev) const;
+};
+
+// Parses "R,G,B" (or one value for grey).
+std::vector<float> parseTriple(const std::string& text, const char* what);
+// Prints the human-readable report of a bake's JSON report.
+void printBakeReport(const std::string& json);
+// "T.pprt" + level 3 -> "T.L3.pprt"
+std::string levelPath(const std::string& path, int level);
+// Relights a transport under an environment and writes the radiance PLY.
+void relightToPly(const pprt::DeviceRef& dev, const pprt::TransportRef& t, const pprt::EnvironmentRef& env,
+                  const std::string& path, bool quiet);
+
+}  // namespace cli

@@ -1,0 +1,124 @@
+// pprt bake MESH -o T.pprt: one level, or every level 0..R with --progressive.
+#include <cstdio>
+#include <unistd.h>
+
+#include "cli.h"
+
+namespace cli {
+
+namespace {
+
+struct BakeArgs {
+  std::string mesh, output, albedo, radianceOut = "radiance.ply", reportPath, device;
+  int level = 4, bounces = 8, threads = 0;
+  double threshold = 1e-3, maxMemoryGiB = 0;
+  bool progressive = false, noOverlap = false, quiet = false;
+  bool noSkipHorizon = false, noSkipGrey = false, noSkipUnoccluded = false, noAdaptive = false, noReuse = false;
+  EnvOptions env;
+};
+
+struct LevelWriter {
+  BakeArgs* args;
+  pprt::DeviceRef* dev;
+  pprt::EnvironmentRef* env;
+  Progress* progress;
+};
+
+int onLevel(void* user, PPRTTransport transport, const PPRTLevelInfo* info) {
+  auto* w = static_cast<LevelWriter*>(user);
+  w->progress->finish();
+  pprtRetainTransport(transport);
+  pprt::TransportRef t(transport);
+  std::string path = levelPath(w->args->output, info->level);
+  pprt::check(pprtSaveTransport(transport, path.c_str()), w->dev->get());
+  if (!w->args->quiet)
+    std::printf("level %d (%d cells) published at %.1f ms: %lld rays traced, %lld reused, %d bounces -> %s\n",
+                info->level, info->cells, info->publishedMs, (long long)info->raysTraced, (long long)info->raysReused,
+                info->bounces, path.c_str());
+  if (*w->env) relightToPly(*w->dev, t, *w->env, levelPath(w->args->radianceOut, info->level), w->args->quiet);
+  std::fflush(stdout);
+  return interrupted ? 0 : 1;
+}
+
+int runBake(BakeArgs& a) {
+  pprt::DeviceRef dev = pprt::newDevice(a.device.empty() ? nullptr : ("device=" + a.device).c_str());
+  pprt::EnvironmentRef env;
+  if (!a.env.spec.empty()) env = a.env.open(dev);  // fail early on a bad environment
+  pprt::SceneRef scene = pprt::loadScene(dev, a.mesh);
+  if (!a.albedo.empty()) {
+    std::vector<float> rgb = parseTriple(a.albedo, "--albedo");
+    pprt::check(pprtSetSceneAlbedo(scene.get(), rgb[0], rgb[1], rgb[2]), dev.get());
+  }
+  PPRTBake raw = nullptr;
+  pprt::check(pprtNewBake(scene.get(), &raw), dev.get());
+  pprt::BakeRef bake(raw);
+  auto setInt = [&](const char* n, int64_t v) { pprt::check(pprtSetBakeInt(bake.get(), n, v), dev.get()); };
+  setInt("level", a.level);
+  setInt("bounces", a.bounces);
+  setInt("threads", a.threads);
+  setInt("progressive", a.progressive);
+  setInt("overlap", !a.noOverlap);
+  setInt("skip_horizon", !a.noSkipHorizon);
+  setInt("skip_grey", !a.noSkipGrey);
+  setInt("skip_unoccluded", !a.noSkipUnoccluded);
+  setInt("adaptive", !a.noAdaptive);
+  setInt("reuse_rays", !a.noReuse);
+  pprt::check(pprtSetBakeFloat(bake.get(), "threshold", a.threshold), dev.get());
+  pprt::check(pprtSetBakeFloat(bake.get(), "max_memory", a.maxMemoryGiB * 1073741824.0), dev.get());
+  Progress progress;
+  progress.quiet = a.quiet;
+  progress.tty = isatty(2);
+  pprt::check(pprtSetBakeProgressCallback(bake.get(), &Progress::callback, &progress), dev.get());
+  LevelWriter writer{&a, &dev, &env, &progress};
+  if (a.progressive) pprt::check(pprtSetBakeLevelCallback(bake.get(), &onLevel, &writer), dev.get());
+  pprt::check(pprtCommitBake(bake.get()), dev.get());
+  PPRTTransport out = nullptr;
+  pprt::check(pprtExecuteBake(bake.get(), &out), dev.get());
+  pprt::TransportRef transport(out);
+  progress.finish();
+  pprt::check(pprtSaveTransport(transport.get(), a.output.c_str()), dev.get());
+  const char* report = nullptr;
+  pprt::check(pprtGetBakeReport(bake.get(), &report), dev.get());
+  if (!a.quiet) {
+    printBakeReport(report);
+    std::printf("wrote %s\n", a.output.c_str());
+  }
+  if (!a.reportPath.empty()) {
+    FILE* f = std::fopen(a.reportPath.c_str(), "w");
+    if (!f) throw std::runtime_error("cannot write report " + a.reportPath);
+    std::fputs(report, f);
+    std::fclose(f);
+  }
+  if (env && !a.progressive) relightToPly(dev, transport, env, a.radianceOut, a.quiet);
+  return 0;
+}
+
+}  // namespace
+
+void addBakeCommand(CLI::App& app, std::function<int()>& run) {
+  static BakeArgs a;
+  CLI::App* cmd = app.add_subcommand("bake", "precompute the transport of a mesh (PLY, OBJ, OFF, STL)");
+  cmd->add_option("mesh", a.mesh, "input mesh")->required();
+  cmd->add_option("-o,--output", a.output, "output transport (.pprt)")->required();
+  cmd->add_option("--level,--max-level", a.level, "direction level r: 6*4^r cells")->capture_default_str()->check(CLI::Range(0, 7));
+  cmd->add_option("--bounces", a.bounces, "IR bounce cap")->capture_default_str()->check(CLI::Range(0, 1000));
+  cmd->add_option("--threshold", a.threshold, "stop when a bounce adds less than this fraction of the energy")->capture_default_str();
+  cmd->add_option("--albedo", a.albedo, "one albedo R,G,B (default: file colours, else 0.8)");
+  cmd->add_option("--threads", a.threads, "ray-tracing threads (0 = all cores)")->capture_default_str();
+  cmd->add_option("--max-memory", a.maxMemoryGiB, "memory budget in GiB (0 = 80% of RAM)")->capture_default_str();
+  cmd->add_option("--device", a.device, "OpenCL device (index or name substring; default $PPRT_DEVICE or PoCL CPU)");
+  cmd->add_flag("--progressive", a.progressive, "compute and publish every level 0..R (T.L{r}.pprt)");
+  cmd->add_flag("--no-overlap", a.noOverlap, "progressive: do not trace level r+1 while IR of level r runs");
+  a.env.add(cmd, false);
+  cmd->add_option("--radiance-out", a.radianceOut, "with --env: radiance PLY (per level: radiance.L{r}.ply)")->capture_default_str();
+  cmd->add_option("--report", a.reportPath, "write the JSON report here");
+  cmd->add_flag("-q,--quiet", a.quiet, "no progress or report");
+  cmd->add_flag("--no-skip-horizon", a.noSkipHorizon, "trace cells below the horizon too (measurement)");
+  cmd->add_flag("--no-skip-grey", a.noSkipGrey, "compute 3 channels for a grey albedo (measurement)");
+  cmd->add_flag("--no-skip-unoccluded", a.noSkipUnoccluded, "run IR even when nothing is occluded (measurement)");
+  cmd->add_flag("--no-adaptive", a.noAdaptive, "run every bounce up to --bounces (measurement)");
+  cmd->add_flag("--no-reuse-rays", a.noReuse, "progressive: retrace every level's rays (measurement)");
+  cmd->callback([&run] { run = [] { return runBake(a); }; });
+}
+
+}  // namespace cli
