@@ -38,4 +38,19 @@ std::vector<float> projectEnvironment(const EnvironmentMap& env, int level);
 // Radiance seen in direction d (unit, world frame), bilinear; for backgrounds and previews.
 std::array<float, 3> lookupEnvironment(const EnvironmentMap& env, const Vec3& d);
 
+// As loadEnvironment, but clampInvalid = true replaces NaN, -Inf and negative texels by 0 and +Inf
+// by the largest finite texel instead of throwing (DESIGN §3: "or clamped, if the user asks").
+EnvironmentMap loadEnvironment(const std::string& spec, const std::string& layout, bool clampInvalid);
+
+// Levels 0..maxLevel from one pass, [level][cell][rgb]. Every level is the solid-angle-weighted mean
+// of its children exactly (to float rounding), here and across calls as long as maxLevel <= 5:
+// projectEnvironment(env, r) is projectEnvironmentLevels(env, max(r, 5))[r].
+std::vector<std::vector<float>> projectEnvironmentLevels(const EnvironmentMap& env, int maxLevel);
+
+// Layout mappings, world frame (rotation applied), for tests and previews. Pixel coordinates are of
+// the whole image, x right and y down, with texel (i, j)'s centre at (i, j) (OpenEXR's convention)
+// in every layout. Both throw INVALID_ARGUMENT for a constant map.
+Vec3 environmentPixelDirection(const EnvironmentMap& env, double x, double y);
+void environmentDirectionPixel(const EnvironmentMap& env, const Vec3& d, double* x, double* y);
+
 } // namespace pprt
