@@ -31,7 +31,10 @@ set_target_properties(pprt_api_c99 PROPERTIES C_STANDARD 99 C_STANDARD_REQUIRED 
 target_compile_options(pprt_api_c99 PRIVATE -Wall -Wextra -pedantic -Werror)
 
 # CLI end-to-end and install tests are shell scripts under tests/.
-file(GLOB PPRT_SHELL_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/cli_*.sh)
+set(PPRT_SHELL_TESTS "")
+if(TARGET pprt_cli)
+  file(GLOB PPRT_SHELL_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/cli_*.sh)
+endif()
 foreach(script ${PPRT_SHELL_TESTS})
   get_filename_component(name ${script} NAME_WE)
   add_test(NAME ${name} COMMAND bash ${script})

@@ -170,7 +170,7 @@ PPRT_API PPRTError pprtGetTransportTriangles(PPRTTransport transport, uint32_t* 
 
 /* ---- environment ----------------------------------------------------------------------- */
 
-/* spec: a file (.exr, .hdr, .pfm) or "constant:R,G,B". The file is read on commit. */
+/* spec: a file (.exr, .hdr, .pfm), "constant:R,G,B" or "sky" (the embedded default sky). Read on commit. */
 PPRT_API PPRTError pprtNewEnvironment(PPRTDevice device, const char* spec, PPRTEnvironment* env);
 PPRT_API PPRTError pprtRetainEnvironment(PPRTEnvironment env);
 PPRT_API PPRTError pprtReleaseEnvironment(PPRTEnvironment env);

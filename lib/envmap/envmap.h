@@ -26,11 +26,14 @@ struct EnvironmentMap {
   std::string path;              // the file, or "constant:R,G,B"
 };
 
-// spec: "constant:R,G,B" or a path (.exr, .hdr, .pfm). layout "auto" picks from the file's
+// spec: "constant:R,G,B", "sky" (the embedded default sky) or a path (.exr, .hdr, .pfm). layout "auto" picks from the file's
 // envmap attribute or the aspect ratio (2:1 lat-long, 1:6 cube, 3:4 cross, 1:1 probe).
 // Throws pprt::Error(PPRT_ERROR_IO / INVALID_ARGUMENT) naming the file and the problem (missing,
 // not a supported image, truncated, zero size, NaN/Inf/negative texels).
 EnvironmentMap loadEnvironment(const std::string& spec, const std::string& layout = "auto");
+
+// The embedded default sky (spec "sky"): a procedural lat-long map with a soft sun.
+EnvironmentMap defaultSky();
 
 // Mean radiance over each level-r cell: 3 floats per cell ([cell][rgb]), scale applied.
 std::vector<float> projectEnvironment(const EnvironmentMap& env, int level);

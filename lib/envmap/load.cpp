@@ -381,6 +381,11 @@ EnvironmentMap loadEnvironment(const std::string& spec, const std::string& layou
       fail(PPRT_ERROR_INVALID_ARGUMENT, "\"" + spec + "\" is a constant environment; layout " + layoutName + " does not apply");
     return parseConstant(spec);
   }
+  if (lower(spec) == "sky" || lower(spec) == "sky:default") {
+    if (given && chosen != EnvLayout::LatLong)
+      fail(PPRT_ERROR_INVALID_ARGUMENT, "the embedded sky is a lat-long map; layout " + layoutName + " does not apply");
+    return defaultSky();
+  }
   if (given && chosen == EnvLayout::Constant)
     fail(PPRT_ERROR_INVALID_ARGUMENT, spec + ": layout constant needs a \"constant:R,G,B\" spec, not a file");
   if (spec.empty()) fail(PPRT_ERROR_INVALID_ARGUMENT, "empty environment spec (a file or constant:R,G,B)");
