@@ -1,0 +1,46 @@
+"""pprt: parallel progressive precomputed radiance transfer, from Python.
+
+A thin ctypes layer over libpprt's C API (include/pprt/pprt.h): numpy arrays in and out, and
+pyopencl interop (share a ``pyopencl.CommandQueue``, get the transport as a ``pyopencl.Buffer``,
+relight ``pyopencl.array.Array`` lights on the device).
+
+Quick start::
+
+    import pprt
+    scene = pprt.Scene.load("bun_zipper.ply", albedo=0.8)
+    transport = pprt.bake(scene, level=3)
+    rgb = transport.relight(pprt.Environment.load("rnl_cross.hdr"))   # (V, 3) float32
+"""
+
+from ._core import (
+    Cancelled,
+    Device,
+    Environment,
+    Error,
+    ErrorCode,
+    LevelInfo,
+    Scene,
+    Transport,
+    bake,
+    default_device,
+    library_version,
+)
+from ._lib import library_path
+
+from ._version import __version__
+
+__all__ = [
+    "Cancelled",
+    "Device",
+    "Environment",
+    "Error",
+    "ErrorCode",
+    "LevelInfo",
+    "Scene",
+    "Transport",
+    "bake",
+    "default_device",
+    "library_path",
+    "library_version",
+    "__version__",
+]

@@ -1,0 +1,116 @@
+"""Progressive bakes: level callbacks, progress callbacks, cancelling, the GIL."""
+
+import threading
+import time
+
+import numpy as np
+import pytest
+
+import pprt
+from conftest import data_file, icosphere
+
+
+@pytest.fixture(scope="module")
+def bunny(device):
+    return pprt.Scene.load(data_file("meshes", "bun_zipper_res4.ply"), device=device)
+
+
+def test_on_level_publishes_every_level(bunny, device):
+    seen = []
+    sky = pprt.Environment.constant(1.0, device=device)
+
+    def on_level(transport, info):
+        assert isinstance(info, pprt.LevelInfo)
+        assert transport.level == info.level and transport.cell_count == info.cells == 6 * 4**info.level
+        # the callback may call back into the library
+        seen.append((info.level, transport, transport.relight(sky).mean()))
+
+    final = pprt.bake(bunny, level=3, on_level=on_level)
+    assert [s[0] for s in seen] == [0, 1, 2, 3]
+    # kept level transports stay valid after the bake
+    for level, t, mean in seen:
+        assert t.level == level and t.to_numpy().shape[2] == 6 * 4**level
+    np.testing.assert_array_equal(seen[-1][1].to_numpy(), final.to_numpy())
+    # the levels converge: the constant-sky radiance changes little between the finest two
+    assert abs(seen[3][2] - seen[2][2]) < 0.05 * seen[3][2]
+    assert [lv["level"] for lv in final.report["levels"]] == [0, 1, 2, 3]
+
+
+def test_return_false_cancels(bunny):
+    levels = []
+
+    def on_level(transport, info):
+        levels.append(info.level)
+        return info.level < 1
+
+    with pytest.raises(pprt.Cancelled) as info:
+        pprt.bake(bunny, level=4, on_level=on_level)
+    assert levels == [0, 1]
+    assert info.value.code == pprt.ErrorCode.CANCELLED
+    assert "cancelled" in info.value.message
+    assert info.value.transport is not None and info.value.transport.level == 1
+    # the library is fine afterwards
+    assert pprt.bake(bunny, level=1).level == 1
+
+
+def test_progress_callback_and_cancel(bunny):
+    calls = []
+
+    def on_progress(level, stage, done, total):
+        calls.append((level, stage, done, total))
+
+    pprt.bake(bunny, level=2, on_progress=on_progress)
+    stages = {c[1] for c in calls}
+    assert "trace" in stages
+    assert stages <= {"trace", "ds", "ir"}
+    assert all(0 <= done <= total for _, _, done, total in calls)
+
+    with pytest.raises(pprt.Cancelled):
+        pprt.bake(bunny, level=2, on_progress=lambda *a: False)
+
+
+def test_exception_in_callback_cancels_and_propagates(bunny):
+    class Boom(Exception):
+        pass
+
+    def on_level(transport, info):
+        raise Boom("from the callback")
+
+    with pytest.raises(Boom):
+        pprt.bake(bunny, level=2, on_level=on_level)
+    assert pprt.bake(bunny, level=0).level == 0
+
+
+def test_bake_options(bunny):
+    t = pprt.bake(bunny, level=1, bounces=0, threshold=0.5, adaptive=False, skip_grey=False, threads=1)
+    assert t.bounces == 0 and t.channels == 3
+    assert t.report["options"]["adaptive"] is False
+    assert t.report["threads"] == 1
+
+
+def test_gil_is_released_during_a_bake(device):
+    scene = pprt.Scene.load(data_file("meshes", "bun_zipper_res2.ply"), device=device)
+    ticks = 0
+    stop = threading.Event()
+
+    def spin():
+        nonlocal ticks
+        while not stop.is_set():
+            ticks += 1
+            time.sleep(0.001)
+
+    th = threading.Thread(target=spin)
+    th.start()
+    try:
+        time.sleep(0.05)
+        before = ticks
+        start = time.perf_counter()
+        pprt.bake(scene, level=3)
+        elapsed = time.perf_counter() - start
+        during = ticks - before
+    finally:
+        stop.set()
+        th.join()
+    # with the GIL held for the bake the thread could not have ticked while it ran
+    assert elapsed > 0.1
+    assert during > 10

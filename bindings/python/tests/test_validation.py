@@ -1,0 +1,112 @@
+"""from_arrays validation (shapes, dtypes, NaN, index range) and the Error type."""
+
+import numpy as np
+import pytest
+
+import pprt
+from conftest import data_file, octahedron
+
+
+def expect_error(code, fn, *args, match=None, **kwargs):
+    with pytest.raises(pprt.Error, match=match) as info:
+        fn(*args, **kwargs)
+    assert info.value.code == code
+    return info.value
+
+
+@pytest.mark.parametrize(
+    "positions, triangles, what",
+    [
+        (np.zeros((6, 2)), None, "positions must have shape"),
+        (np.zeros(18), None, "positions must have shape"),
+        (None, np.zeros((8, 4), np.uint32), "triangles must have shape"),
+        (None, np.zeros((8, 3), np.float32), "triangles must be an integer array"),
+        (np.zeros((6, 3), np.complex64), None, "positions must be a real"),
+        (np.array([["a"] * 3] * 6), None, "positions must be a real"),
+        (None, -np.ones((8, 3), np.int64), "index -1"),
+    ],
+)
+def test_shapes_and_dtypes(device, positions, triangles, what):
+    p, t = octahedron()
+    p = p if positions is None else positions
+    t = t if triangles is None else triangles
+    expect_error(pprt.ErrorCode.INVALID_ARGUMENT, pprt.Scene.from_arrays, p, t, device=device, match=what)
+
+
+def test_nan_position_carries_the_library_message(device):
+    p, t = octahedron()
+    p[3, 1] = np.nan
+    e = expect_error(pprt.ErrorCode.INVALID_ARGUMENT, pprt.Scene.from_arrays, p, t, device=device)
+    assert "vertex 3" in e.message and "non-finite" in e.message
+    assert e.name == "PPRT_ERROR_INVALID_ARGUMENT"
+    assert str(e) == f"PPRT_ERROR_INVALID_ARGUMENT: {e.message}"
+
+
+def test_index_out_of_range(device):
+    p, t = octahedron()
+    t[5, 2] = 6
+    e = expect_error(pprt.ErrorCode.INVALID_ARGUMENT, pprt.Scene.from_arrays, p, t, device=device)
+    assert "triangle 5" in e.message and "out of range" in e.message
+
+
+def test_empty_and_degenerate(device):
+    p, t = octahedron()
+    expect_error(pprt.ErrorCode.INVALID_ARGUMENT, pprt.Scene.from_arrays, p, t[:0], device=device, match="no triangles")
+    expect_error(
+        pprt.ErrorCode.INVALID_ARGUMENT,
+        pprt.Scene.from_arrays,
+        p,
+        np.array([[0, 0, 1]]),
+        device=device,
+        match="degenerate",
+    )
+
+
+def test_albedo(device):
+    p, t = octahedron()
+    expect_error(pprt.ErrorCode.INVALID_ARGUMENT, pprt.Scene.from_arrays, p, t, albedo=1.5, device=device, match=r"\[0, 1\]")
+    expect_error(pprt.ErrorCode.INVALID_ARGUMENT, pprt.Scene.from_arrays, p, t, albedo=(1, 2), device=device)
+    expect_error(pprt.ErrorCode.INVALID_ARGUMENT, pprt.Scene.from_arrays, p, t, albedo=np.zeros((5, 3)), device=device)
+    s = pprt.Scene.from_arrays(p, t, albedo=np.full((6, 3), 0.25), device=device)
+    np.testing.assert_array_equal(s.albedo, 0.25)
+    s.set_albedo((0.1, 0.2, 0.3))
+    np.testing.assert_allclose(s.albedo, np.tile([0.1, 0.2, 0.3], (6, 1)))
+
+
+def test_dtypes_are_converted(device):
+    p, t = octahedron()
+    s = pprt.Scene.from_arrays(p.astype(np.float64).tolist(), t.astype(np.int16), device=device)
+    assert (s.vertex_count, s.triangle_count) == (6, 8)
+    np.testing.assert_array_equal(s.positions, p)
+
+
+def test_io_errors(device, tmp_path):
+    e = expect_error(pprt.ErrorCode.IO, pprt.Scene.load, tmp_path / "missing.ply", device=device)
+    assert "missing.ply" in e.message
+    expect_error(pprt.ErrorCode.IO, pprt.Scene.load, tmp_path / "mesh.xyz", device=device, match="extension")
+    (tmp_path / "bad.pprt").write_bytes(b"not a transport")
+    expect_error(pprt.ErrorCode.IO, pprt.Transport.load, tmp_path / "bad.pprt", device=device)
+    with pytest.raises(pprt.Error) as info:
+        pprt.Environment.load(tmp_path / "missing.hdr", device=device)
+    assert info.value.code == pprt.ErrorCode.IO and "missing.hdr" in info.value.message
+
+
+def test_option_errors(device):
+    p, t = octahedron()
+    scene = pprt.Scene.from_arrays(p, t, device=device)
+    expect_error(pprt.ErrorCode.INVALID_ARGUMENT, pprt.bake, scene, level=99, match="level must be in")
+    expect_error(pprt.ErrorCode.INVALID_ARGUMENT, pprt.bake, scene, threshold=-1.0)
+    expect_error(pprt.ErrorCode.INVALID_ARGUMENT, pprt.bake, scene, level=1, overlap=2, match="0 or 1")
+    with pytest.raises(TypeError, match="unknown option"):
+        pprt.bake(scene, levels=2)
+    expect_error(pprt.ErrorCode.INVALID_ARGUMENT, pprt.Device, "colour=blue", match="unknown device option")
+    expect_error(pprt.ErrorCode.UNSUPPORTED_DEVICE, pprt.Device, device="no-such-device-xyz")
+    path = data_file("envmaps", "rnl_cross.hdr")
+    expect_error(pprt.ErrorCode.INVALID_ARGUMENT, pprt.Environment.load, path, layout="sideways", device=device)
+
+
+def test_error_is_an_exception_with_code():
+    e = pprt.Error(pprt.ErrorCode.IO, "disk on fire")
+    assert isinstance(e, RuntimeError)
+    assert (e.code, e.name, e.message) == (pprt.ErrorCode.IO, "PPRT_ERROR_IO", "disk on fire")
+    assert issubclass(pprt.Cancelled, pprt.Error)

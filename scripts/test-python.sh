@@ -1,0 +1,28 @@
+#!/usr/bin/env bash
+# The Python bindings' tests: a venv at build-python/venv, `pip install ./bindings/python` (which
+# builds libpprt from this tree into the package), then the pytest suite against the installed
+# package. Called by scripts/test.sh after the C++ tests; runs on its own as well.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+root="$PWD"
+export PPRT_DATA_DIR="${PPRT_DATA_DIR:-$(cd .. && pwd)/shared/data}"
+export POCL_MAX_PTHREAD_COUNT="${POCL_MAX_PTHREAD_COUNT:-2}"
+export CMAKE_BUILD_PARALLEL_LEVEL="${CMAKE_BUILD_PARALLEL_LEVEL:-${PPRT_JOBS:-2}}"
+# Makefiles: the kept build folder must not depend on a ninja that pip's isolated build env
+# downloaded into a temporary folder.
+export CMAKE_GENERATOR="${CMAKE_GENERATOR:-Unix Makefiles}"
+unset PPRT_LIBRARY  # test the library installed into the package, not a build tree's
+
+venv=build-python/venv
+if [ ! -x "$venv/bin/python" ]; then
+  python3 -m venv "$venv"
+  "$venv/bin/python" -m pip install -q --upgrade pip
+fi
+py="$root/$venv/bin/python"
+"$py" -m pip install -q numpy pytest pyopencl matplotlib
+# The package exactly as users install it; build-dir keeps the library build between runs.
+"$py" -m pip install -q ./bindings/python -C build-dir="$root/build-python/skbuild"
+# From outside the source tree, so `import pprt` is the installed package.
+cd build-python
+"$py" -m pytest -q -p no:cacheprovider "$root/bindings/python/tests" "$@"
+echo "pprt: Python tests passed"
