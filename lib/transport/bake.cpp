@@ -125,8 +125,9 @@ int64_t estimateBakeBytes(const SceneData& scene, const BakeOptions& o, double o
 
 namespace {
 
-// DS and IR of one level on the device. Returns the level's transport; fills the report's DS/IR part.
-std::shared_ptr<Transport> shadeLevel(const std::shared_ptr<ClDevice>& dev, const SceneData& scene, const Visibility& vis,
+}  // namespace
+
+std::shared_ptr<Transport> shadeVisibility(const std::shared_ptr<ClDevice>& dev, const SceneData& scene, const Visibility& vis,
                                       const BakeOptions& o, uint32_t channels, LevelReport& rep,
                                       const BakeCallbacks& cb) {
   const CellLevel& cl = cellLevel(vis.level);
@@ -246,6 +247,8 @@ std::shared_ptr<Transport> shadeLevel(const std::shared_ptr<ClDevice>& dev, cons
   return t;
 }
 
+namespace {
+
 nlohmann::json levelJson(const LevelReport& r) {
   nlohmann::json j;
   j["level"] = r.level;
@@ -349,7 +352,7 @@ BakeResult runBake(const std::shared_ptr<ClDevice>& dev, const std::shared_ptr<c
     rep.visibilityBytes = int64_t(vis->bytes());
     std::shared_ptr<Transport> t;
     try {
-      t = shadeLevel(dev, scene, *vis, o, channels, rep, cb);
+      t = shadeVisibility(dev, scene, *vis, o, channels, rep, cb);
     } catch (...) {
       if (nextVis.valid()) nextVis.wait();
       throw;

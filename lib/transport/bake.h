@@ -78,6 +78,12 @@ struct BakeResult {
   std::string reportJson;
 };
 
+// DS and IR of one level from its visibility, on the device (what runBake does per level; the
+// cluster master calls it on visibility gathered from workers). Fills the report's DS/IR fields.
+std::shared_ptr<Transport> shadeVisibility(const std::shared_ptr<ClDevice>& device, const SceneData& scene,
+                                           const struct Visibility& vis, const BakeOptions& options, uint32_t channels,
+                                           LevelReport& report, const BakeCallbacks& callbacks);
+
 BakeResult runBake(const std::shared_ptr<ClDevice>& device, const std::shared_ptr<const SceneData>& scene,
                    const BakeOptions& options, const BakeCallbacks& callbacks);
 

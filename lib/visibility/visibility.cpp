@@ -128,11 +128,13 @@ Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const 
       if (b >= nblocks || cancelled.load(std::memory_order_relaxed)) return;
       Block& blk = blocks[b];
       size_t v0 = b * kBlockVertices, v1 = std::min(nv, v0 + kBlockVertices);
+      const size_t rangeBegin = options.vertexBegin, rangeEnd = std::min(nv, options.vertexEnd);
       blk.entryCount.assign(v1 - v0, 0);
       blk.straddleCount.assign(v1 - v0, 0);
       for (size_t v = v0; v < v1; ++v) {
         Vec3 n(nrm[3 * v], nrm[3 * v + 1], nrm[3 * v + 2]);
         if ((!scene.referenced.empty() && !scene.referenced[v]) || dot(n, n) == 0) continue;
+        if (v < rangeBegin || v >= rangeEnd) continue;
         const Vec3 origin = bvh.origin(v);
         const OccludedEntry* pe = nullptr;
         const OccludedEntry* pend = nullptr;
@@ -302,6 +304,68 @@ Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const 
     if (vis.rowStart[i + 1] > vis.rowStart[i]) ++vis.rowsWithOcclusion;
   vis.mergeMs = mergeTimer.ms();
   return vis;
+}
+
+Visibility mergeVisibility(std::vector<Visibility>& parts) {
+  if (parts.empty()) fail(PPRT_ERROR_INVALID_ARGUMENT, "mergeVisibility: no parts");
+  const size_t nv = parts[0].rowStart.size() - 1;
+  Visibility out;
+  out.level = parts[0].level;
+  out.cells = parts[0].cells;
+  out.wordsPerRow = parts[0].wordsPerRow;
+  out.occludedMask.assign(nv * out.wordsPerRow, 0u);
+  out.rowStart.assign(nv + 1, 0);
+  out.straddleStart.assign(nv + 1, 0);
+  // Owner of each vertex: the part whose row is non-empty (or whose straddle/mask says so).
+  std::vector<int> owner(nv, -1);
+  for (size_t p = 0; p < parts.size(); ++p) {
+    const Visibility& v = parts[p];
+    if (v.level != out.level || v.rowStart.size() != nv + 1)
+      fail(PPRT_ERROR_INVALID_ARGUMENT, "mergeVisibility: parts of different levels or scenes");
+    for (size_t i = 0; i < nv; ++i)
+      if (v.rowStart[i + 1] > v.rowStart[i] || v.straddleStart[i + 1] > v.straddleStart[i]) owner[i] = int(p);
+  }
+  std::vector<size_t> aCursor(parts.size(), 0);
+  for (size_t i = 0; i < nv; ++i) {
+    out.rowStart[i + 1] = out.rowStart[i];
+    out.straddleStart[i + 1] = out.straddleStart[i];
+    if (owner[i] < 0) continue;
+    const Visibility& v = parts[size_t(owner[i])];
+    out.entries.insert(out.entries.end(), v.entries.begin() + long(v.rowStart[i]), v.entries.begin() + long(v.rowStart[i + 1]));
+    out.rowStart[i + 1] = out.entries.size();
+    out.straddleCells.insert(out.straddleCells.end(), v.straddleCells.begin() + v.straddleStart[i],
+                             v.straddleCells.begin() + v.straddleStart[i + 1]);
+    out.straddleStart[i + 1] = uint32_t(out.straddleCells.size());
+    std::copy(v.occludedMask.begin() + long(i * out.wordsPerRow), v.occludedMask.begin() + long((i + 1) * out.wordsPerRow),
+              out.occludedMask.begin() + long(i * out.wordsPerRow));
+  }
+  // A rows are sorted by vertex in every part: merge them in vertex order.
+  for (;;) {
+    int best = -1;
+    for (size_t p = 0; p < parts.size(); ++p)
+      if (aCursor[p] < parts[p].A.rows() &&
+          (best < 0 || parts[p].A.rowVertex[aCursor[p]] < parts[size_t(best)].A.rowVertex[aCursor[size_t(best)]]))
+        best = int(p);
+    if (best < 0) break;
+    const SparseRows& a = parts[size_t(best)].A;
+    size_t r = aCursor[size_t(best)]++;
+    out.A.rowVertex.push_back(a.rowVertex[r]);
+    out.A.cols.insert(out.A.cols.end(), a.cols.begin() + a.rowPtr[r], a.cols.begin() + a.rowPtr[r + 1]);
+    out.A.vals.insert(out.A.vals.end(), a.vals.begin() + a.rowPtr[r], a.vals.begin() + a.rowPtr[r + 1]);
+    out.A.rowPtr.push_back(uint32_t(out.A.cols.size()));
+  }
+  for (auto& p : parts) {
+    out.A.nnzBeforeMerge += p.A.nnzBeforeMerge;
+    out.raysTraced += p.raysTraced;
+    out.raysReused += p.raysReused;
+    out.cellsBelowHorizon += p.cellsBelowHorizon;
+    out.occludedRays += p.occludedRays;
+    out.backFaceHits += p.backFaceHits;
+    out.traceMs = std::max(out.traceMs, p.traceMs);
+  }
+  for (size_t i = 0; i < nv; ++i)
+    if (out.rowStart[i + 1] > out.rowStart[i]) ++out.rowsWithOcclusion;
+  return out;
 }
 
 } // namespace pprt

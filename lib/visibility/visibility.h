@@ -5,6 +5,8 @@
 #include <embree3/rtcore.h>
 
 #include <atomic>
+#include <cstddef>
+#include <cstdint>
 #include <cstdint>
 #include <functional>
 #include <memory>
@@ -64,6 +66,9 @@ struct VisibilityOptions {
   int threads = 1;
   bool skipHorizon = true;  // no rays for cells with F = 0
   const struct Visibility* previous = nullptr;  // level-1 result whose rays are reused, or null
+  // Only vertices in [vertexBegin, vertexEnd) are traced (others get empty rows): the unit of work
+  // a cluster worker is handed. Partial results over disjoint ranges join with mergeVisibility.
+  size_t vertexBegin = 0, vertexEnd = SIZE_MAX;
   // Progress: (vertices done, total); return false to cancel (throws CANCELLED).
   std::function<bool(int64_t, int64_t)> progress;
 };
@@ -87,5 +92,9 @@ struct Visibility {
 };
 
 Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const VisibilityOptions& options);
+
+// Joins visibilities of one level traced over disjoint vertex ranges (each covering all vertices,
+// rows outside its range empty) into the full one, rows taken from the part that owns them.
+Visibility mergeVisibility(std::vector<Visibility>& parts);
 
 } // namespace pprt
