@@ -95,6 +95,14 @@ struct Block {
 
 constexpr size_t kBlockVertices = 64;
 
+// What one vertex's ray in one cell found.
+struct CellResult {
+  bool needed = false;
+  bool hit = false;
+  uint32_t prim = 0;
+  float u = 0, v = 0;
+};
+
 }  // namespace
 
 Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const VisibilityOptions& options) {
@@ -123,6 +131,8 @@ Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const 
   auto work = [&]() {
     RTCIntersectContext ctx;
     std::vector<std::pair<uint32_t, float>> pairs;
+    std::vector<CellResult> results;
+    std::vector<uint32_t> pending;
     for (;;) {
       size_t b = nextBlock.fetch_add(1);
       if (b >= nblocks || cancelled.load(std::memory_order_relaxed)) return;
@@ -146,6 +156,9 @@ Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const 
         size_t firstEntry = blk.entries.size();
         pairs.clear();
         size_t firstStraddle = blk.straddleCells.size();
+        // 1. Classify every cell: below the horizon (no ray), reused from the parent level, or traced.
+        results.assign(size_t(cells), CellResult{});
+        pending.clear();
         for (int64_t j = 0; j < cells; ++j) {
           Horizon side = horizonClass(cl, j, n);
           if (side == Horizon::Straddles) blk.straddleCells.push_back(uint32_t(j));
@@ -153,28 +166,58 @@ Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const 
             ++blk.below;
             continue;
           }
-          const Vec3 dir = traceDirection(cl.samples[j], n);
-          OccludedEntry e{uint32_t(j), 0, 0, 0};
-          bool hit = false;
+          CellResult& res = results[size_t(j)];
+          res.needed = true;
           if (prev && !cl.isNewSample(j)) {
             // The same sample, moved the same way: the parent cell's ray is this cell's ray.
             uint32_t parent = uint32_t(j / 4);
             while (pe < pend && pe->cell < parent) ++pe;
             if (pe < pend && pe->cell == parent) {
-              hit = true;
-              e.prim = pe->prim;
-              e.u = pe->u;
-              e.v = pe->v;
+              res.hit = true;
+              res.prim = pe->prim;
+              res.u = pe->u;
+              res.v = pe->v;
             }
             ++blk.reused;
           } else {
+            pending.push_back(uint32_t(j));
+          }
+        }
+        // 2. Trace: 16-ray occlusion packets from the one origin (coherent), then a closest-hit
+        // query only for the blocked rays, which are the only ones whose hit point matters.
+        blk.traced += int64_t(pending.size());
+        for (size_t i = 0; i < pending.size(); i += 16) {
+          alignas(64) int valid[16];
+          alignas(64) RTCRay16 packet;
+          Vec3 dirs[16];
+          for (int l = 0; l < 16; ++l) {
+            const bool on = i + size_t(l) < pending.size();
+            valid[l] = on ? -1 : 0;
+            dirs[l] = on ? traceDirection(cl.samples[pending[i + size_t(l)]], n) : n;
+            packet.org_x[l] = float(origin.x);
+            packet.org_y[l] = float(origin.y);
+            packet.org_z[l] = float(origin.z);
+            packet.dir_x[l] = float(dirs[l].x);
+            packet.dir_y[l] = float(dirs[l].y);
+            packet.dir_z[l] = float(dirs[l].z);
+            packet.tnear[l] = 0.0f;
+            packet.tfar[l] = std::numeric_limits<float>::infinity();
+            packet.mask[l] = 0xffffffffu;
+            packet.flags[l] = 0;
+            packet.time[l] = 0.0f;
+            packet.id[l] = 0;
+          }
+          rtcInitIntersectContext(&ctx);
+          rtcOccluded16(valid, bvh.handle(), &ctx, &packet);
+          for (int l = 0; l < 16; ++l) {
+            if (!valid[l] || packet.tfar[l] >= 0.0f) continue;  // tfar = -inf marks a blocked ray
             RTCRayHit rh;
             rh.ray.org_x = float(origin.x);
             rh.ray.org_y = float(origin.y);
             rh.ray.org_z = float(origin.z);
-            rh.ray.dir_x = float(dir.x);
-            rh.ray.dir_y = float(dir.y);
-            rh.ray.dir_z = float(dir.z);
+            rh.ray.dir_x = float(dirs[l].x);
+            rh.ray.dir_y = float(dirs[l].y);
+            rh.ray.dir_z = float(dirs[l].z);
             rh.ray.tnear = 0.0f;
             rh.ray.tfar = std::numeric_limits<float>::infinity();
             rh.ray.mask = 0xffffffffu;
@@ -184,21 +227,25 @@ Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const 
             rh.hit.instID[0] = RTC_INVALID_GEOMETRY_ID;
             rtcInitIntersectContext(&ctx);
             rtcIntersect1(bvh.handle(), &ctx, &rh);
-            ++blk.traced;
-            if (rh.hit.geomID != RTC_INVALID_GEOMETRY_ID) {
-              hit = true;
-              e.u = rh.hit.u;
-              e.v = rh.hit.v;
-              // One-sided surfaces, judged by the shading normal at the hit (DESIGN §1).
-              const uint32_t* t = tri + 3 * size_t(rh.hit.primID);
-              double w0 = 1.0 - e.u - e.v;
-              Vec3 sn = Vec3(nrm[3 * t[0]], nrm[3 * t[0] + 1], nrm[3 * t[0] + 2]) * w0 +
-                        Vec3(nrm[3 * t[1]], nrm[3 * t[1] + 1], nrm[3 * t[1] + 2]) * e.u +
-                        Vec3(nrm[3 * t[2]], nrm[3 * t[2] + 1], nrm[3 * t[2] + 2]) * e.v;
-              e.prim = dot(sn, dir) < 0 ? rh.hit.primID : kBackFace;
-            }
+            if (rh.hit.geomID == RTC_INVALID_GEOMETRY_ID) continue;  // grazing disagreement: treat as open
+            CellResult& res = results[pending[i + size_t(l)]];
+            res.hit = true;
+            res.u = rh.hit.u;
+            res.v = rh.hit.v;
+            // One-sided surfaces, judged by the shading normal at the hit (DESIGN §1).
+            const uint32_t* t = tri + 3 * size_t(rh.hit.primID);
+            double w0 = 1.0 - res.u - res.v;
+            Vec3 sn = Vec3(nrm[3 * t[0]], nrm[3 * t[0] + 1], nrm[3 * t[0] + 2]) * w0 +
+                      Vec3(nrm[3 * t[1]], nrm[3 * t[1] + 1], nrm[3 * t[1] + 2]) * res.u +
+                      Vec3(nrm[3 * t[2]], nrm[3 * t[2] + 1], nrm[3 * t[2] + 2]) * res.v;
+            res.prim = dot(sn, dirs[l]) < 0 ? rh.hit.primID : kBackFace;
           }
-          if (!hit) continue;
+        }
+        // 3. Emit I (sorted by cell), the mask and the row of A.
+        for (int64_t j = 0; j < cells; ++j) {
+          const CellResult& res = results[size_t(j)];
+          if (!res.hit) continue;
+          OccludedEntry e{uint32_t(j), res.prim, res.u, res.v};
           mask[j >> 5] |= 1u << (j & 31);
           ++blk.occluded;
           blk.entries.push_back(e);
