@@ -1,0 +1,460 @@
+// The .pprt transport file and the radiance PLY (DESIGN §5). The reader trusts nothing: every size
+// in the file is checked against the file's length (and zlib's largest possible expansion) before
+// anything is allocated, so a corrupt or hostile file costs an error message, not gigabytes.
+#include "io/pprt_file.h"
+
+#include <fcntl.h>
+#include <sys/stat.h>
+#include <unistd.h>
+#include <zlib.h>
+
+#include <algorithm>
+#include <atomic>
+#include <cerrno>
+#include <cstdio>
+#include <cstring>
+#include <limits>
+#include <new>
+
+#include "core/common.h"
+
+namespace pprt {
+
+namespace {
+
+constexpr char kMagic[8] = {'P', 'P', 'R', 'T', '\0', '\r', '\n', '\x1a'};
+constexpr uint32_t kVersion = 1;
+constexpr uint32_t kHeaderBytes = 52;         // magic + 10 u32 fields + CRC
+constexpr uint32_t kMaxHeaderBytes = 4096;    // room for later fields; larger is corruption
+constexpr uint64_t kMaxBlockBytes = 64ull << 20;
+constexpr uint64_t kBlockHeaderBytes = 24;    // tag, raw, compressed, CRC
+constexpr uint64_t kMinZlibStream = 8;        // 2-byte header, 1-byte empty block (padded), Adler-32
+constexpr uint32_t kMaxLevel = 14;            // 6 * 4^14 cells still fit the u32 cell count
+// Deflate cannot expand more than ~1032:1, so a block of c compressed bytes holds at most this.
+uint64_t maxInflated(uint64_t compressed) { return compressed * 1032 + 1024; }
+
+std::atomic<size_t> gBlockBytes{size_t(kMaxBlockBytes)};
+
+constexpr uint32_t tag(const char (&s)[5]) {
+  return uint32_t(uint8_t(s[0])) | uint32_t(uint8_t(s[1])) << 8 | uint32_t(uint8_t(s[2])) << 16 |
+         uint32_t(uint8_t(s[3])) << 24;  // little-endian: the file shows the four letters in order
+}
+constexpr uint32_t kTagTransport = tag("TRNS"), kTagPositions = tag("POSN"), kTagNormals = tag("NRML"),
+                   kTagTriangles = tag("TRIS"), kTagReport = tag("RPRT");
+
+std::string tagName(uint32_t t) {
+  std::string s;
+  for (int k = 0; k < 4; ++k) {
+    char c = char((t >> (8 * k)) & 0xff);
+    s += (c >= 32 && c < 127) ? c : '?';
+  }
+  return s;
+}
+
+constexpr bool kBigEndianHost = __BYTE_ORDER__ == __ORDER_BIG_ENDIAN__;
+
+void swap4(void* data, size_t bytes) {
+  auto* b = static_cast<unsigned char*>(data);
+  for (size_t i = 0; i + 3 < bytes; i += 4) {
+    std::swap(b[i], b[i + 3]);
+    std::swap(b[i + 1], b[i + 2]);
+  }
+}
+
+void putU32(unsigned char* p, uint32_t v) {
+  for (int k = 0; k < 4; ++k) p[k] = uint8_t(v >> (8 * k));
+}
+void putU64(unsigned char* p, uint64_t v) {
+  for (int k = 0; k < 8; ++k) p[k] = uint8_t(v >> (8 * k));
+}
+uint32_t getU32(const unsigned char* p) {
+  return uint32_t(p[0]) | uint32_t(p[1]) << 8 | uint32_t(p[2]) << 16 | uint32_t(p[3]) << 24;
+}
+uint64_t getU64(const unsigned char* p) { return uint64_t(getU32(p)) | uint64_t(getU32(p + 4)) << 32; }
+
+uint32_t crc(const void* data, size_t bytes) {
+  // zlib's crc32 takes uInt lengths; blocks are <= 64 MiB, but stay general.
+  uLong c = crc32(0L, Z_NULL, 0);
+  const auto* p = static_cast<const Bytef*>(data);
+  while (bytes > 0) {
+    uInt n = uInt(std::min<size_t>(bytes, 1u << 30));
+    c = crc32(c, p, n);
+    p += n;
+    bytes -= n;
+  }
+  return uint32_t(c);
+}
+
+[[noreturn]] void ioFail(const std::string& path, const std::string& what) { fail(PPRT_ERROR_IO, path + ": " + what); }
+[[noreturn]] void argFail(const std::string& path, const std::string& what) {
+  fail(PPRT_ERROR_INVALID_ARGUMENT, path + ": " + what);
+}
+
+// A FILE opened for writing the temporary; errors name the target (what the user asked for).
+class OutFile {
+public:
+  OutFile(const std::string& tmp, const std::string& target) : target_(target) {
+    f_ = std::fopen(tmp.c_str(), "wb");
+    if (!f_) ioFail(target_, std::string("cannot write: ") + std::strerror(errno));
+    std::setvbuf(f_, nullptr, _IOFBF, 1 << 20);
+  }
+  ~OutFile() {
+    if (f_) std::fclose(f_);
+  }
+  OutFile(const OutFile&) = delete;
+  OutFile& operator=(const OutFile&) = delete;
+  void write(const void* data, size_t bytes) {
+    if (bytes && std::fwrite(data, 1, bytes, f_) != bytes) failed();
+  }
+  // Flush and fsync before the rename, so the renamed file is complete on disk.
+  void close() {
+    if (std::fflush(f_) != 0 || ::fsync(fileno(f_)) != 0) failed();
+    FILE* f = f_;
+    f_ = nullptr;
+    if (std::fclose(f) != 0) failed();
+  }
+
+private:
+  [[noreturn]] void failed() { ioFail(target_, std::string("write failed: ") + std::strerror(errno)); }
+  FILE* f_ = nullptr;
+  std::string target_;
+};
+
+struct Section {
+  uint32_t tag;
+  const char* what;
+  unsigned char* data;  // reader: destination; writer: source (const in spirit)
+  uint64_t bytes;       // expected (reader) or actual (writer) size
+  uint64_t filled = 0;
+};
+
+uint64_t checkedMul(uint64_t a, uint64_t b, bool& overflow) {
+  uint64_t r;
+  if (__builtin_mul_overflow(a, b, &r)) overflow = true;
+  return r;
+}
+
+void validateShape(const std::string& path, const TransportFile& t) {
+  if (t.channels != 1 && t.channels != 3) argFail(path, "channels must be 1 or 3, not " + std::to_string(t.channels));
+  if (t.level > kMaxLevel) argFail(path, "level " + std::to_string(t.level) + " is too large");
+  if (t.cellCount != 6u << (2 * t.level))
+    argFail(path, "cell count " + std::to_string(t.cellCount) + " does not match level " + std::to_string(t.level));
+  bool overflow = false;
+  uint64_t n = checkedMul(checkedMul(t.channels, t.vertexCount, overflow), t.cellCount, overflow);
+  if (overflow || t.transport.size() != n)
+    argFail(path, "transport has " + std::to_string(t.transport.size()) + " floats, expected channels * vertices * cells = " +
+                      std::to_string(n));
+  if (t.positions.size() != 3 * uint64_t(t.vertexCount))
+    argFail(path, "positions has " + std::to_string(t.positions.size()) + " floats, expected " +
+                      std::to_string(3 * uint64_t(t.vertexCount)));
+  if (t.normals.size() != 3 * uint64_t(t.vertexCount))
+    argFail(path, "normals has " + std::to_string(t.normals.size()) + " floats, expected " +
+                      std::to_string(3 * uint64_t(t.vertexCount)));
+  if (t.triangles.size() % 3 != 0 || t.triangles.size() / 3 > std::numeric_limits<uint32_t>::max())
+    argFail(path, "bad triangle index count " + std::to_string(t.triangles.size()));
+  for (size_t i = 0; i < t.triangles.size(); ++i)
+    if (t.triangles[i] >= t.vertexCount)
+      argFail(path, "triangle " + std::to_string(i / 3) + " references vertex " + std::to_string(t.triangles[i]) +
+                        " (" + std::to_string(t.vertexCount) + " vertices)");
+}
+
+// Inflates exactly `compressed` bytes into exactly `raw` bytes. Done with z_stream rather than
+// uncompress() to tell zlib's own checksum failure (reported as ours: the data is corrupt) from a
+// malformed stream, and to notice stray bytes after the stream.
+void inflateBlock(const std::string& path, const std::string& name, unsigned char* src, uint64_t compressed,
+                  unsigned char* dst, uint64_t raw) {
+  z_stream z{};
+  int rc = inflateInit(&z);
+  if (rc != Z_OK) fail(PPRT_ERROR_OUT_OF_MEMORY, path + ": zlib inflateInit failed for " + name);
+  unsigned char dummy;
+  z.next_in = src;
+  z.avail_in = uInt(compressed);  // <= compressBound(64 MiB), checked by the caller
+  z.next_out = raw ? dst : &dummy;
+  z.avail_out = uInt(raw);
+  rc = inflate(&z, Z_FINISH);
+  std::string msg = z.msg ? z.msg : zError(rc);
+  const uint64_t out = z.total_out, left = z.avail_in;
+  inflateEnd(&z);
+  if (rc == Z_MEM_ERROR) fail(PPRT_ERROR_OUT_OF_MEMORY, path + ": out of memory decompressing " + name);
+  if (rc == Z_DATA_ERROR && msg == "incorrect data check") ioFail(path, name + " checksum mismatch (zlib Adler-32)");
+  if (rc == Z_BUF_ERROR && out == raw && left > 0)
+    ioFail(path, name + " holds more than the " + std::to_string(raw) + " bytes its header says");
+  if (rc != Z_STREAM_END) ioFail(path, name + " is corrupt (zlib: " + msg + ")");
+  if (out != raw) ioFail(path, name + " holds " + std::to_string(out) + " bytes, its header says " + std::to_string(raw));
+  if (left != 0) ioFail(path, name + " has " + std::to_string(left) + " stray bytes after its data");
+}
+
+}  // namespace
+
+size_t setTransportBlockBytes(size_t bytes) {
+  bytes = std::max<size_t>(1, std::min<size_t>(bytes, size_t(kMaxBlockBytes)));
+  return gBlockBytes.exchange(bytes);
+}
+
+void writeAtomically(const std::string& path, const std::function<void(const std::string& tmpPath)>& write) {
+  static std::atomic<uint64_t> counter{0};
+  // Same folder as the target, so the rename is atomic (one file system); pid + counter keep
+  // concurrent writers (threads, processes, MPI ranks) apart.
+  const std::string tmp = path + ".tmp." + std::to_string(::getpid()) + "." + std::to_string(counter++);
+  try {
+    write(tmp);
+    // The writer may be anyone's callback: make its data durable before it gets the name.
+    int fd = ::open(tmp.c_str(), O_RDONLY | O_CLOEXEC);
+    if (fd < 0) ioFail(path, std::string("the writer left no file: ") + std::strerror(errno));
+    int rc = ::fsync(fd);
+    int e = errno;
+    ::close(fd);
+    if (rc != 0) ioFail(path, std::string("fsync failed: ") + std::strerror(e));
+    if (std::rename(tmp.c_str(), path.c_str()) != 0) ioFail(path, std::string("cannot rename into place: ") + std::strerror(errno));
+  } catch (...) {
+    ::unlink(tmp.c_str());
+    throw;
+  }
+  // Best effort: persist the directory entry too (the data is already safe under one name or the other).
+  size_t slash = path.find_last_of('/');
+  std::string dir = slash == std::string::npos ? "." : (slash == 0 ? "/" : path.substr(0, slash));
+  int dfd = ::open(dir.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
+  if (dfd >= 0) {
+    ::fsync(dfd);
+    ::close(dfd);
+  }
+}
+
+void writeTransportFile(const std::string& path, const TransportFile& file) {
+  validateShape(path, file);
+  const uint64_t triangleCount = file.triangles.size() / 3;
+  Section sections[] = {
+      {kTagTransport, "transport", (unsigned char*)file.transport.data(), 4 * uint64_t(file.transport.size())},
+      {kTagPositions, "positions", (unsigned char*)file.positions.data(), 4 * uint64_t(file.positions.size())},
+      {kTagNormals, "normals", (unsigned char*)file.normals.data(), 4 * uint64_t(file.normals.size())},
+      {kTagTriangles, "triangles", (unsigned char*)file.triangles.data(), 4 * uint64_t(file.triangles.size())},
+      {kTagReport, "report", (unsigned char*)file.report.data(), uint64_t(file.report.size())},
+  };
+  const uint64_t blockBytes = gBlockBytes.load();
+  uint64_t blocks = 0;
+  for (const auto& s : sections) blocks += (s.bytes + blockBytes - 1) / blockBytes;
+  if (blocks > std::numeric_limits<uint32_t>::max()) argFail(path, "too many blocks");
+
+  unsigned char header[kHeaderBytes];
+  std::memcpy(header, kMagic, 8);
+  const uint32_t fields[10] = {kVersion,     kHeaderBytes, file.vertexCount, file.level, file.cellCount, file.channels,
+                               0 /* dtype float32 */, file.bounces, uint32_t(triangleCount), uint32_t(blocks)};
+  for (int k = 0; k < 10; ++k) putU32(header + 8 + 4 * k, fields[k]);
+  putU32(header + kHeaderBytes - 4, crc(header, kHeaderBytes - 4));
+
+  writeAtomically(path, [&](const std::string& tmp) {
+    OutFile out(tmp, path);
+    out.write(header, kHeaderBytes);
+    std::vector<unsigned char> packed(static_cast<size_t>(compressBound(uLong(blockBytes))));
+    std::vector<unsigned char> swapped;  // big-endian hosts only: the file is little-endian
+    for (const auto& s : sections) {
+      for (uint64_t off = 0; off < s.bytes; off += blockBytes) {
+        const size_t raw = size_t(std::min(blockBytes, s.bytes - off));
+        const unsigned char* src = s.data + off;
+        if (kBigEndianHost && s.tag != kTagReport) {
+          swapped.assign(src, src + raw);
+          swap4(swapped.data(), raw);
+          src = swapped.data();
+        }
+        uLongf packedBytes = uLongf(packed.size());
+        // Level 1: transport data is bulky and barely compressible beyond that; speed wins.
+        int rc = compress2(packed.data(), &packedBytes, src, uLong(raw), 1);
+        if (rc != Z_OK) fail(rc == Z_MEM_ERROR ? PPRT_ERROR_OUT_OF_MEMORY : PPRT_ERROR_IO,
+                             path + ": zlib compression failed (" + std::to_string(rc) + ")");
+        unsigned char bh[kBlockHeaderBytes];
+        putU32(bh, s.tag);
+        putU64(bh + 4, raw);
+        putU64(bh + 12, packedBytes);
+        putU32(bh + 20, crc(src, raw));
+        out.write(bh, sizeof bh);
+        out.write(packed.data(), packedBytes);
+      }
+    }
+    out.close();
+  });
+}
+
+TransportFile readTransportFile(const std::string& path) {
+  FILE* f = std::fopen(path.c_str(), "rb");
+  if (!f) ioFail(path, std::string("cannot open: ") + std::strerror(errno));
+  struct Closer {
+    FILE* f;
+    ~Closer() { std::fclose(f); }
+  } closer{f};
+  struct stat st {};
+  if (::fstat(fileno(f), &st) != 0) ioFail(path, std::string("cannot stat: ") + std::strerror(errno));
+  if (S_ISDIR(st.st_mode)) ioFail(path, "is a directory");
+  const uint64_t size = uint64_t(st.st_size);
+  uint64_t pos = 0;
+  auto read = [&](void* dst, uint64_t bytes, const std::string& what) {
+    if (bytes > size - pos) ioFail(path, "truncated (" + what + ")");
+    if (bytes && std::fread(dst, 1, size_t(bytes), f) != bytes) {
+      if (std::ferror(f)) ioFail(path, std::string("read failed: ") + std::strerror(errno));
+      ioFail(path, "truncated (" + what + ")");
+    }
+    pos += bytes;
+  };
+
+  // Header: magic and version first, so a foreign or future file gets the right message.
+  unsigned char header[kMaxHeaderBytes];
+  const uint64_t head = std::min<uint64_t>(size, 16);
+  read(header, head, "header");
+  if (head < 8 || std::memcmp(header, kMagic, 8) != 0) {
+    if (head < 8 && std::memcmp(header, kMagic, size_t(head)) == 0) ioFail(path, "truncated (header)");
+    ioFail(path, "not a pprt file (bad magic)");
+  }
+  if (head < 16) ioFail(path, "truncated (header)");
+  const uint32_t version = getU32(header + 8);
+  if (version != kVersion)
+    ioFail(path, "unsupported version " + std::to_string(version) + " (this build reads " + std::to_string(kVersion) + ")");
+  const uint32_t headerBytes = getU32(header + 12);
+  if (headerBytes < kHeaderBytes || headerBytes > kMaxHeaderBytes || headerBytes % 4 != 0)
+    ioFail(path, "bad header (header size " + std::to_string(headerBytes) + ")");
+  read(header + 16, headerBytes - 16, "header");
+  if (crc(header, headerBytes - 4) != getU32(header + headerBytes - 4)) ioFail(path, "header checksum mismatch");
+
+  TransportFile t;
+  t.vertexCount = getU32(header + 16);
+  t.level = getU32(header + 20);
+  t.cellCount = getU32(header + 24);
+  t.channels = getU32(header + 28);
+  const uint32_t dtype = getU32(header + 32);
+  t.bounces = getU32(header + 36);
+  const uint64_t triangleCount = getU32(header + 40);
+  const uint64_t blockCount = getU32(header + 44);
+  // A header whose CRC matches was written this way; these catch a writer bug, not bit rot.
+  if (dtype != 0) ioFail(path, "unsupported dtype " + std::to_string(dtype) + " (this build reads 0 = float32)");
+  if (t.channels != 1 && t.channels != 3) ioFail(path, "bad header (channels " + std::to_string(t.channels) + ")");
+  if (t.level > kMaxLevel || t.cellCount != 6u << (2 * t.level))
+    ioFail(path, "bad header (level " + std::to_string(t.level) + " with " + std::to_string(t.cellCount) + " cells)");
+
+  bool overflow = false;
+  const uint64_t transportBytes =
+      checkedMul(checkedMul(checkedMul(t.channels, t.vertexCount, overflow), t.cellCount, overflow), 4, overflow);
+  const uint64_t vertexBytes = 12 * uint64_t(t.vertexCount), triangleBytes = 12 * triangleCount;
+  // Before allocating: the data must fit in what follows the header, even at zlib's best ratio.
+  const uint64_t body = size - pos, bound = maxInflated(body);
+  if (overflow || blockCount > body / (kBlockHeaderBytes + kMinZlibStream) || transportBytes > bound ||
+      transportBytes + 2 * vertexBytes + triangleBytes > bound)
+    ioFail(path, "truncated or corrupt: the header declares more data than the " + std::to_string(size) +
+                     "-byte file can hold");
+
+  try {
+    t.transport.resize(size_t(transportBytes / 4));
+    t.positions.resize(size_t(vertexBytes / 4));
+    t.normals.resize(size_t(vertexBytes / 4));
+    t.triangles.resize(size_t(triangleBytes / 4));
+  } catch (const std::bad_alloc&) {
+    fail(PPRT_ERROR_OUT_OF_MEMORY, path + ": not enough memory for " + std::to_string(transportBytes) + " bytes of transport");
+  }
+  Section sections[] = {
+      {kTagTransport, "transport", reinterpret_cast<unsigned char*>(t.transport.data()), transportBytes},
+      {kTagPositions, "positions", reinterpret_cast<unsigned char*>(t.positions.data()), vertexBytes},
+      {kTagNormals, "normals", reinterpret_cast<unsigned char*>(t.normals.data()), vertexBytes},
+      {kTagTriangles, "triangles", reinterpret_cast<unsigned char*>(t.triangles.data()), triangleBytes},
+      {kTagReport, "report", nullptr, std::numeric_limits<uint64_t>::max()},  // any size; grows per block
+  };
+
+  std::vector<unsigned char> packed;
+  for (uint64_t b = 0; b < blockCount; ++b) {
+    const std::string block = "block " + std::to_string(b);
+    unsigned char bh[kBlockHeaderBytes];
+    read(bh, sizeof bh, block + " header");
+    const uint32_t tg = getU32(bh);
+    const uint64_t raw = getU64(bh + 4), compressed = getU64(bh + 12);
+    const uint32_t sum = getU32(bh + 20);
+    Section* s = nullptr;
+    for (auto& c : sections)
+      if (c.tag == tg) s = &c;
+    if (!s) ioFail(path, block + " has an unknown tag '" + tagName(tg) + "'");
+    const std::string name = block + " (" + tagName(tg) + ")";
+    if (raw > kMaxBlockBytes) ioFail(path, name + " declares " + std::to_string(raw) + " bytes, more than a block may hold");
+    if (raw > s->bytes - s->filled)
+      ioFail(path, name + " overruns the " + s->what + " section (" + std::to_string(s->filled + raw) + " of " +
+                       std::to_string(s->bytes) + " bytes)");
+    if (compressed > size - pos) ioFail(path, "truncated (" + name + " data)");
+    if (compressed > compressBound(uLong(raw)) || raw > maxInflated(compressed))
+      ioFail(path, name + " has inconsistent sizes (" + std::to_string(raw) + " raw, " + std::to_string(compressed) +
+                       " compressed)");
+    packed.resize(size_t(compressed));
+    read(packed.data(), compressed, name + " data");
+    unsigned char* dst;
+    if (s->tag == kTagReport) {
+      t.report.resize(size_t(s->filled + raw));
+      dst = reinterpret_cast<unsigned char*>(&t.report[0]) + s->filled;
+    } else {
+      dst = s->data + s->filled;
+    }
+    inflateBlock(path, name, packed.data(), compressed, dst, raw);
+    if (crc(dst, size_t(raw)) != sum) ioFail(path, name + " checksum mismatch");
+    if (kBigEndianHost && s->tag != kTagReport) swap4(dst, size_t(raw));
+    s->filled += raw;
+  }
+  if (pos != size) ioFail(path, std::to_string(size - pos) + " bytes of trailing data after the last block");
+  for (const auto& s : sections)
+    if (s.tag != kTagReport && s.filled != s.bytes)
+      ioFail(path, "truncated: the " + std::string(s.what) + " section holds " + std::to_string(s.filled) + " of " +
+                       std::to_string(s.bytes) + " bytes");
+  for (size_t i = 0; i < t.triangles.size(); ++i)
+    if (t.triangles[i] >= t.vertexCount)
+      ioFail(path, "triangle " + std::to_string(i / 3) + " references vertex " + std::to_string(t.triangles[i]) + " (" +
+                       std::to_string(t.vertexCount) + " vertices)");
+  return t;
+}
+
+void writeRadiancePly(const std::string& path, const std::vector<float>& positions, const std::vector<float>& normals,
+                      const std::vector<uint32_t>& triangles, const std::vector<float>& rgb) {
+  const size_t nv = positions.size() / 3, nt = triangles.size() / 3;
+  if (positions.size() % 3 != 0) argFail(path, "positions is not a multiple of 3 floats");
+  if (normals.size() != positions.size()) argFail(path, "normals and positions differ in size");
+  if (rgb.size() != positions.size()) argFail(path, "rgb has " + std::to_string(rgb.size()) + " floats, expected " +
+                                                     std::to_string(positions.size()));
+  if (triangles.size() % 3 != 0) argFail(path, "triangles is not a multiple of 3 indices");
+  if (nv > size_t(std::numeric_limits<int32_t>::max())) argFail(path, "too many vertices for a PLY int index");
+  for (size_t i = 0; i < triangles.size(); ++i)
+    if (triangles[i] >= nv)
+      argFail(path, "triangle " + std::to_string(i / 3) + " references vertex " + std::to_string(triangles[i]) + " (" +
+                        std::to_string(nv) + " vertices)");
+  const std::string header = "ply\nformat binary_little_endian 1.0\ncomment pprt radiance (linear)\n"
+                             "element vertex " + std::to_string(nv) +
+                             "\nproperty float x\nproperty float y\nproperty float z\n"
+                             "property float red\nproperty float green\nproperty float blue\n"
+                             "property float nx\nproperty float ny\nproperty float nz\n"
+                             "element face " + std::to_string(nt) +
+                             "\nproperty list uchar int vertex_indices\nend_header\n";
+  writeAtomically(path, [&](const std::string& tmp) {
+    OutFile out(tmp, path);
+    out.write(header.data(), header.size());
+    // Records are packed into a chunk and written in one go; values go out little-endian.
+    std::vector<unsigned char> chunk;
+    chunk.reserve(1 << 20);
+    auto flush = [&]() {
+      out.write(chunk.data(), chunk.size());
+      chunk.clear();
+    };
+    auto put = [&](const void* v) {
+      unsigned char b[4];
+      std::memcpy(b, v, 4);
+      if (kBigEndianHost) swap4(b, 4);
+      chunk.insert(chunk.end(), b, b + 4);
+    };
+    for (size_t v = 0; v < nv; ++v) {
+      for (int k = 0; k < 3; ++k) put(&positions[3 * v + k]);
+      for (int k = 0; k < 3; ++k) put(&rgb[3 * v + k]);
+      for (int k = 0; k < 3; ++k) put(&normals[3 * v + k]);
+      if (chunk.size() >= (1 << 20)) flush();
+    }
+    for (size_t f = 0; f < nt; ++f) {
+      chunk.push_back(3);
+      for (int k = 0; k < 3; ++k) {
+        int32_t i = int32_t(triangles[3 * f + k]);
+        put(&i);
+      }
+      if (chunk.size() >= (1 << 20)) flush();
+    }
+    flush();
+    out.close();
+  });
+}
+
+}  // namespace pprt
