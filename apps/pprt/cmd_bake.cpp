@@ -12,7 +12,7 @@ struct BakeArgs {
   std::string mesh, output, albedo, radianceOut = "radiance.ply", reportPath, device;
   int level = 4, bounces = 8, threads = 0;
   double threshold = 1e-3, maxMemoryGiB = 0;
-  bool progressive = false, noOverlap = false, quiet = false;
+  bool progressive = false, noOverlap = false, quiet = false, resume = false;
   bool noSkipHorizon = false, noSkipGrey = false, noSkipUnoccluded = false, noAdaptive = false, noReuse = false;
   EnvOptions env;
 };
@@ -63,6 +63,11 @@ int runBake(BakeArgs& a) {
   setInt("skip_unoccluded", !a.noSkipUnoccluded);
   setInt("adaptive", !a.noAdaptive);
   setInt("reuse_rays", !a.noReuse);
+  if (a.progressive) {
+    // Checkpoints next to the output, so a killed bake can be resumed with --resume.
+    pprt::check(pprtSetBakeString(bake.get(), "checkpoint", a.output.c_str()), dev.get());
+    setInt("resume", a.resume);
+  }
   pprt::check(pprtSetBakeFloat(bake.get(), "threshold", a.threshold), dev.get());
   pprt::check(pprtSetBakeFloat(bake.get(), "max_memory", a.maxMemoryGiB * 1073741824.0), dev.get());
   Progress progress;
@@ -109,6 +114,7 @@ void addBakeCommand(CLI::App& app, std::function<int()>& run) {
   cmd->add_option("--device", a.device, "OpenCL device (index or name substring; default $PPRT_DEVICE or PoCL CPU)");
   cmd->add_flag("--progressive", a.progressive, "compute and publish every level 0..R (T.L{r}.pprt)");
   cmd->add_flag("--no-overlap", a.noOverlap, "progressive: do not trace level r+1 while IR of level r runs");
+  cmd->add_flag("--resume", a.resume, "progressive: continue a killed bake after its last completed level");
   a.env.add(cmd, false);
   cmd->add_option("--radiance-out", a.radianceOut, "with --env: radiance PLY (per level: radiance.L{r}.ply)")->capture_default_str();
   cmd->add_option("--report", a.reportPath, "write the JSON report here");

@@ -6,6 +6,7 @@
 #include <nlohmann/json.hpp>
 
 #include "core/sysinfo.h"
+#include "progressive/checkpoint.h"
 #include "sphere/cells.h"
 #include "visibility/visibility.h"
 
@@ -310,7 +311,6 @@ BakeResult runBake(const std::shared_ptr<ClDevice>& dev, const std::shared_ptr<c
   if (!embreeError.empty()) fail(PPRT_ERROR_EMBREE, embreeError);
 
   BakeResult result;
-  const int first = o.progressive ? 0 : o.level;
   auto trace = [&](int level, const Visibility* previous) {
     VisibilityOptions vo;
     vo.level = level;
@@ -323,6 +323,24 @@ BakeResult runBake(const std::shared_ptr<ClDevice>& dev, const std::shared_ptr<c
   };
 
   std::shared_ptr<Visibility> vis;
+  const bool checkpoints = o.progressive && !o.checkpoint.empty();
+  const uint64_t fingerprint = checkpoints ? checkpointFingerprint(scene, o.skipHorizon) : 0;
+  int first = o.progressive ? 0 : o.level;
+  if (checkpoints && o.resume) {
+    // The newest intact checkpoint that matches this scene: continue after it, reusing its rays.
+    for (int r = o.level - 1; r >= 0; --r) {
+      Visibility v;
+      if (!readCheckpoint(checkpointPath(o.checkpoint, r), fingerprint, scene.vertexCount(), &v)) continue;
+      bool primsValid = true;
+      for (const OccludedEntry& e : v.entries)
+        if (e.prim != kBackFace && e.prim >= scene.triangleCount()) primsValid = false;
+      if (!primsValid) continue;
+      vis = std::make_shared<Visibility>(std::move(v));
+      first = r + 1;
+      result.resumedFromLevel = r;
+      break;
+    }
+  }
   std::future<std::shared_ptr<Visibility>> nextVis;
   for (int level = first; level <= o.level; ++level) {
     std::shared_ptr<Visibility> previous = vis;
@@ -368,10 +386,11 @@ BakeResult runBake(const std::shared_ptr<ClDevice>& dev, const std::shared_ptr<c
       fail(PPRT_ERROR_CANCELLED, "bake cancelled after level " + std::to_string(level));
     }
     if (!o.progressive || level == o.level) break;
-    if (level < o.level && !nextVis.valid()) {
-      // No overlap: the next iteration traces synchronously, reusing this level's rays.
-    }
+    // Published: checkpoint this level's rays so a killed bake resumes at level + 1.
+    if (checkpoints) writeCheckpoint(checkpointPath(o.checkpoint, level), *vis, fingerprint);
   }
+  if (checkpoints)
+    for (int r = 0; r < o.level; ++r) std::remove(checkpointPath(o.checkpoint, r).c_str());
   if (!o.reuseRays) vis.reset();
 
   nlohmann::json j;
@@ -390,6 +409,7 @@ BakeResult runBake(const std::shared_ptr<ClDevice>& dev, const std::shared_ptr<c
                   {"skip_grey", o.skipGrey},     {"skip_unoccluded", o.skipUnoccluded}, {"adaptive", o.adaptive},
                   {"reuse_rays", o.reuseRays}};
   j["memory_estimate_bytes"] = estimate;
+  j["resumed_from_level"] = result.resumedFromLevel;
   j["levels"] = nlohmann::json::array();
   for (auto& r : result.levels) j["levels"].push_back(levelJson(r));
   j["total_ms"] = total.ms();

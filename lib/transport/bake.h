@@ -28,6 +28,8 @@ struct BakeOptions {
   bool reuseRays = true;
   int threads = 0;
   double maxMemory = 0;  // bytes; 0 = 80% of physical memory
+  std::string checkpoint;  // progressive: prefix of per-level checkpoints (empty: none)
+  bool resume = false;     // progressive: start after the last valid checkpoint
 };
 
 // A level's transport on the device, with the geometry it belongs to (for relighting and files).
@@ -73,6 +75,7 @@ struct BakeCallbacks {
 };
 
 struct BakeResult {
+  int resumedFromLevel = -1;             // the checkpoint level the bake resumed after, or -1
   std::shared_ptr<Transport> transport;  // the last level
   std::vector<LevelReport> levels;
   std::string reportJson;

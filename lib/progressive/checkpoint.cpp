@@ -1,0 +1,114 @@
+#include "progressive/checkpoint.h"
+
+#include <zlib.h>
+
+#include <cstdio>
+#include <cstring>
+#include <fstream>
+#include <vector>
+
+#include "io/pprt_file.h"
+#include "sphere/cells.h"
+
+namespace pprt {
+
+namespace {
+
+constexpr char kMagic[8] = {'P', 'P', 'R', 'T', 'C', 'K', 'P', '1'};
+
+struct Header {
+  char magic[8];
+  uint64_t fingerprint;
+  uint32_t level, reserved;
+  uint64_t vertices, entries;
+  uint64_t compressedBytes;
+  uint32_t dataCrc, headerCrc;
+};
+
+uint64_t fnv(uint64_t h, const void* data, size_t n) {
+  const unsigned char* p = static_cast<const unsigned char*>(data);
+  for (size_t i = 0; i < n; ++i) h = (h ^ p[i]) * 1099511628211ull;
+  return h;
+}
+
+}  // namespace
+
+std::string checkpointPath(const std::string& prefix, int level) { return prefix + ".L" + std::to_string(level) + ".ckpt"; }
+
+uint64_t checkpointFingerprint(const SceneData& s, bool skipHorizon) {
+  uint64_t h = 14695981039346656037ull;
+  h = fnv(h, s.positions.data(), s.positions.size() * sizeof(float));
+  h = fnv(h, s.triangles.data(), s.triangles.size() * sizeof(uint32_t));
+  h = fnv(h, s.normals.data(), s.normals.size() * sizeof(float));
+  uint8_t flag = skipHorizon;
+  return fnv(h, &flag, 1);
+}
+
+void writeCheckpoint(const std::string& path, const Visibility& vis, uint64_t fingerprint) {
+  // Payload: rowStart then entries, one zlib stream.
+  std::vector<unsigned char> raw(vis.rowStart.size() * sizeof(uint64_t) + vis.entries.size() * sizeof(OccludedEntry));
+  std::memcpy(raw.data(), vis.rowStart.data(), vis.rowStart.size() * sizeof(uint64_t));
+  if (!vis.entries.empty())
+    std::memcpy(raw.data() + vis.rowStart.size() * sizeof(uint64_t), vis.entries.data(),
+                vis.entries.size() * sizeof(OccludedEntry));
+  uLongf bound = compressBound(uLong(raw.size()));
+  std::vector<unsigned char> packed(bound);
+  if (compress2(packed.data(), &bound, raw.data(), uLong(raw.size()), 1) != Z_OK)
+    fail(PPRT_ERROR_IO, path + ": checkpoint compression failed");
+  Header h{};
+  std::memcpy(h.magic, kMagic, 8);
+  h.fingerprint = fingerprint;
+  h.level = uint32_t(vis.level);
+  h.vertices = vis.rowStart.size() - 1;
+  h.entries = vis.entries.size();
+  h.compressedBytes = bound;
+  h.dataCrc = uint32_t(crc32(0, raw.data(), uInt(raw.size())));
+  h.headerCrc = uint32_t(crc32(0, reinterpret_cast<const Bytef*>(&h), uInt(offsetof(Header, headerCrc))));
+  writeAtomically(path, [&](const std::string& tmp) {
+    FILE* f = std::fopen(tmp.c_str(), "wb");
+    if (!f) fail(PPRT_ERROR_IO, path + ": cannot write checkpoint");
+    bool ok = std::fwrite(&h, sizeof h, 1, f) == 1 && std::fwrite(packed.data(), 1, bound, f) == bound;
+    ok = (std::fclose(f) == 0) && ok;
+    if (!ok) fail(PPRT_ERROR_IO, path + ": checkpoint write failed");
+  });
+}
+
+bool readCheckpoint(const std::string& path, uint64_t fingerprint, size_t vertexCount, Visibility* vis) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return false;
+  Header h{};
+  if (!in.read(reinterpret_cast<char*>(&h), sizeof h)) return false;
+  if (std::memcmp(h.magic, kMagic, 8) != 0) return false;
+  if (h.headerCrc != uint32_t(crc32(0, reinterpret_cast<const Bytef*>(&h), uInt(offsetof(Header, headerCrc))))) return false;
+  if (h.fingerprint != fingerprint || h.vertices != vertexCount || h.level > uint32_t(kMaxLevel)) return false;
+  const uint64_t cells = uint64_t(cellCount(int(h.level)));
+  if (h.entries > h.vertices * cells || h.compressedBytes > (uint64_t(1) << 40)) return false;
+  in.seekg(0, std::ios::end);
+  if (uint64_t(in.tellg()) != sizeof h + h.compressedBytes) return false;
+  in.seekg(sizeof h);
+  std::vector<unsigned char> packed(h.compressedBytes);
+  if (!in.read(reinterpret_cast<char*>(packed.data()), std::streamsize(packed.size()))) return false;
+  uLongf rawBytes = uLongf((h.vertices + 1) * sizeof(uint64_t) + h.entries * sizeof(OccludedEntry));
+  std::vector<unsigned char> raw(rawBytes);
+  uLongf got = rawBytes;
+  if (uncompress(raw.data(), &got, packed.data(), uLong(packed.size())) != Z_OK || got != rawBytes) return false;
+  if (h.dataCrc != uint32_t(crc32(0, raw.data(), uInt(raw.size())))) return false;
+  Visibility v;
+  v.level = int(h.level);
+  v.cells = int64_t(cells);
+  v.rowStart.resize(h.vertices + 1);
+  std::memcpy(v.rowStart.data(), raw.data(), v.rowStart.size() * sizeof(uint64_t));
+  v.entries.resize(h.entries);
+  if (h.entries)
+    std::memcpy(v.entries.data(), raw.data() + v.rowStart.size() * sizeof(uint64_t), h.entries * sizeof(OccludedEntry));
+  // Structural checks, so a reused row can never index out of range.
+  if (v.rowStart[0] != 0 || v.rowStart.back() != h.entries) return false;
+  for (size_t i = 0; i < h.vertices; ++i)
+    if (v.rowStart[i + 1] < v.rowStart[i]) return false;
+  for (const OccludedEntry& e : v.entries)
+    if (e.cell >= cells) return false;
+  *vis = std::move(v);
+  return true;
+}
+
+} // namespace pprt
