@@ -552,9 +552,12 @@ PPRTError pprtSaveTransport(PPRTTransport transport, const char* path) {
   f.normals = t.normals;
   f.triangles = t.triangles;
   f.report = t.report;
-  f.transport.resize(t.floatCount());
-  t.read(f.transport.data());
-  writeTransportFile(path, f);
+  // Written straight from the mapped device buffer: no second copy of the transport in memory.
+  t.withHostView([&](const float* data) {
+    f.transportView = data;
+    f.transportViewCount = t.floatCount();
+    writeTransportFile(path, f);
+  });
   PPRT_CATCH
 }
 

@@ -14,6 +14,8 @@
 #include <cstdio>
 #include <cstring>
 #include <limits>
+#include <thread>
+#include <vector>
 #include <new>
 
 #include "core/common.h"
@@ -33,7 +35,8 @@ constexpr uint32_t kMaxLevel = 14;            // 6 * 4^14 cells still fit the u3
 // Deflate cannot expand more than ~1032:1, so a block of c compressed bytes holds at most this.
 uint64_t maxInflated(uint64_t compressed) { return compressed * 1032 + 1024; }
 
-std::atomic<size_t> gBlockBytes{size_t(kMaxBlockBytes)};
+// 8 MiB blocks (the format allows 64): small enough to compress several in parallel cheaply.
+std::atomic<size_t> gBlockBytes{size_t(8) << 20};
 
 constexpr uint32_t tag(const char (&s)[5]) {
   return uint32_t(uint8_t(s[0])) | uint32_t(uint8_t(s[1])) << 8 | uint32_t(uint8_t(s[2])) << 16 |
@@ -141,8 +144,9 @@ void validateShape(const std::string& path, const TransportFile& t) {
     argFail(path, "cell count " + std::to_string(t.cellCount) + " does not match level " + std::to_string(t.level));
   bool overflow = false;
   uint64_t n = checkedMul(checkedMul(t.channels, t.vertexCount, overflow), t.cellCount, overflow);
-  if (overflow || t.transport.size() != n)
-    argFail(path, "transport has " + std::to_string(t.transport.size()) + " floats, expected channels * vertices * cells = " +
+  const size_t have = t.transportView ? t.transportViewCount : t.transport.size();
+  if (overflow || have != n)
+    argFail(path, "transport has " + std::to_string(have) + " floats, expected channels * vertices * cells = " +
                       std::to_string(n));
   if (t.positions.size() != 3 * uint64_t(t.vertexCount))
     argFail(path, "positions has " + std::to_string(t.positions.size()) + " floats, expected " +
@@ -224,7 +228,9 @@ void writeTransportFile(const std::string& path, const TransportFile& file) {
   validateShape(path, file);
   const uint64_t triangleCount = file.triangles.size() / 3;
   Section sections[] = {
-      {kTagTransport, "transport", (unsigned char*)file.transport.data(), 4 * uint64_t(file.transport.size())},
+      {kTagTransport, "transport",
+       (unsigned char*)(file.transportView ? file.transportView : file.transport.data()),
+       4 * uint64_t(file.transportView ? file.transportViewCount : file.transport.size())},
       {kTagPositions, "positions", (unsigned char*)file.positions.data(), 4 * uint64_t(file.positions.size())},
       {kTagNormals, "normals", (unsigned char*)file.normals.data(), 4 * uint64_t(file.normals.size())},
       {kTagTriangles, "triangles", (unsigned char*)file.triangles.data(), 4 * uint64_t(file.triangles.size())},
@@ -242,32 +248,57 @@ void writeTransportFile(const std::string& path, const TransportFile& file) {
   for (int k = 0; k < 10; ++k) putU32(header + 8 + 4 * k, fields[k]);
   putU32(header + kHeaderBytes - 4, crc(header, kHeaderBytes - 4));
 
+  // Every block, in file order.
+  struct BlockJob {
+    const Section* section;
+    uint64_t offset;
+    size_t raw;
+  };
+  std::vector<BlockJob> jobs;
+  for (const auto& s : sections)
+    for (uint64_t off = 0; off < s.bytes; off += blockBytes) jobs.push_back({&s, off, size_t(std::min(blockBytes, s.bytes - off))});
+
   writeAtomically(path, [&](const std::string& tmp) {
     OutFile out(tmp, path);
     out.write(header, kHeaderBytes);
-    std::vector<unsigned char> packed(static_cast<size_t>(compressBound(uLong(blockBytes))));
-    std::vector<unsigned char> swapped;  // big-endian hosts only: the file is little-endian
-    for (const auto& s : sections) {
-      for (uint64_t off = 0; off < s.bytes; off += blockBytes) {
-        const size_t raw = size_t(std::min(blockBytes, s.bytes - off));
-        const unsigned char* src = s.data + off;
-        if (kBigEndianHost && s.tag != kTagReport) {
-          swapped.assign(src, src + raw);
-          swap4(swapped.data(), raw);
-          src = swapped.data();
+    // Blocks are compressed a few at a time in parallel (zlib is the slowest step of a save) and
+    // written in order, so the file does not depend on the thread count.
+    const size_t workers = std::max<size_t>(1, std::min<size_t>(4, std::thread::hardware_concurrency()));
+    std::vector<std::vector<unsigned char>> packed(workers), swapped(workers);
+    std::vector<uLongf> packedBytes(workers);
+    std::vector<uint32_t> crcs(workers);
+    std::vector<int> rcs(workers);
+    for (size_t first = 0; first < jobs.size(); first += workers) {
+      const size_t n = std::min(workers, jobs.size() - first);
+      auto compressOne = [&](size_t k) {
+        const BlockJob& job = jobs[first + k];
+        const unsigned char* src = job.section->data + job.offset;
+        if (kBigEndianHost && job.section->tag != kTagReport) {
+          swapped[k].assign(src, src + job.raw);
+          swap4(swapped[k].data(), job.raw);
+          src = swapped[k].data();
         }
-        uLongf packedBytes = uLongf(packed.size());
+        packed[k].resize(static_cast<size_t>(compressBound(uLong(job.raw))));
+        packedBytes[k] = uLongf(packed[k].size());
         // Level 1: transport data is bulky and barely compressible beyond that; speed wins.
-        int rc = compress2(packed.data(), &packedBytes, src, uLong(raw), 1);
-        if (rc != Z_OK) fail(rc == Z_MEM_ERROR ? PPRT_ERROR_OUT_OF_MEMORY : PPRT_ERROR_IO,
-                             path + ": zlib compression failed (" + std::to_string(rc) + ")");
+        rcs[k] = compress2(packed[k].data(), &packedBytes[k], src, uLong(job.raw), 1);
+        crcs[k] = crc(src, job.raw);
+      };
+      std::vector<std::thread> pool;
+      for (size_t k = 1; k < n; ++k) pool.emplace_back(compressOne, k);
+      compressOne(0);
+      for (auto& t : pool) t.join();
+      for (size_t k = 0; k < n; ++k) {
+        if (rcs[k] != Z_OK)
+          fail(rcs[k] == Z_MEM_ERROR ? PPRT_ERROR_OUT_OF_MEMORY : PPRT_ERROR_IO,
+               path + ": zlib compression failed (" + std::to_string(rcs[k]) + ")");
         unsigned char bh[kBlockHeaderBytes];
-        putU32(bh, s.tag);
-        putU64(bh + 4, raw);
-        putU64(bh + 12, packedBytes);
-        putU32(bh + 20, crc(src, raw));
+        putU32(bh, jobs[first + k].section->tag);
+        putU64(bh + 4, jobs[first + k].raw);
+        putU64(bh + 12, packedBytes[k]);
+        putU32(bh + 20, crcs[k]);
         out.write(bh, sizeof bh);
-        out.write(packed.data(), packedBytes);
+        out.write(packed[k].data(), packedBytes[k]);
       }
     }
     out.close();

@@ -16,6 +16,9 @@ struct TransportFile {
   uint32_t channels = 1;      // 1 (grey) or 3
   uint32_t bounces = 0;       // IR bounces run
   std::vector<float> transport;   // channels * vertexCount * cellCount, [channel][vertex][cell]
+  // Writer only: when set, these floats are written instead of `transport` (no copy of a mapped buffer).
+  const float* transportView = nullptr;
+  size_t transportViewCount = 0;
   std::vector<float> positions;   // 3 * vertexCount
   std::vector<float> normals;     // 3 * vertexCount
   std::vector<uint32_t> triangles;// 3 * triangleCount
@@ -36,7 +39,7 @@ void writeRadiancePly(const std::string& path, const std::vector<float>& positio
                       const std::vector<float>& normals, const std::vector<uint32_t>& triangles,
                       const std::vector<float>& rgb);
 
-// Raw bytes per block the writer uses: default and maximum 64 MiB (the format's limit, which the reader
+// Raw bytes per block the writer uses: default 8 MiB, at most 64 MiB (the format's limit, which the reader
 // enforces). Tests lower it to get many-block files cheaply. Returns the previous value.
 size_t setTransportBlockBytes(size_t bytes);
 
