@@ -16,6 +16,8 @@ void addBakeCommand(CLI::App& app, std::function<int()>& run);
 void addRelightCommand(CLI::App& app, std::function<int()>& run);
 void addDemoCommand(CLI::App& app, std::function<int()>& run);
 void addBenchCommand(CLI::App& app, std::function<int()>& run);
+void addRenderCommand(CLI::App& app, std::function<int()>& run);
+void addEnvCommand(CLI::App& app, std::function<int()>& run);
 
 // Set by SIGINT/SIGTERM; progress callbacks return 0 (cancel) once it is set.
 extern std::atomic<bool> interrupted;

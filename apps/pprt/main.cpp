@@ -11,6 +11,8 @@ int main(int argc, char** argv) {
   cli::addDemoCommand(app, run);
   cli::addBakeCommand(app, run);
   cli::addRelightCommand(app, run);
+  cli::addRenderCommand(app, run);
+  cli::addEnvCommand(app, run);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
