@@ -350,6 +350,11 @@ BakeResult runBake(const std::shared_ptr<ClDevice>& dev, const std::shared_ptr<c
       vis = trace(level, previous.get());
     }
     previous.reset();
+    if (level == o.level) {
+      // The last level's I is not needed once A is built (no later level reuses its rays):
+      // release it before the transport is allocated, to keep the peak low.
+      std::vector<OccludedEntry>().swap(vis->entries);
+    }
     // Overlap: trace level r+1 on the Embree threads while the device shades level r.
     if (o.progressive && o.overlap && level < o.level) {
       std::shared_ptr<Visibility> cur = vis;
