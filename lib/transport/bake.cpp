@@ -167,13 +167,29 @@ std::shared_ptr<Transport> shadeVisibility(const std::shared_ptr<ClDevice>& dev,
   rep.dsMs = ds.ms();
 
   Timer ir;
-  const SparseRows& A = vis.A;
+  // With the skip switched off (for measurement), every vertex is an IR row, occluded or not, and
+  // IR runs even when nothing is occluded.
+  SparseRows allRows;
+  if (!o.skipUnoccluded) {
+    size_t r = 0;
+    for (uint32_t v = 0; v < nv; ++v) {
+      allRows.rowVertex.push_back(v);
+      if (r < vis.A.rows() && vis.A.rowVertex[r] == v) {
+        allRows.cols.insert(allRows.cols.end(), vis.A.cols.begin() + vis.A.rowPtr[r], vis.A.cols.begin() + vis.A.rowPtr[r + 1]);
+        allRows.vals.insert(allRows.vals.end(), vis.A.vals.begin() + vis.A.rowPtr[r], vis.A.vals.begin() + vis.A.rowPtr[r + 1]);
+        ++r;
+      }
+      allRows.rowPtr.push_back(uint32_t(allRows.cols.size()));
+    }
+    allRows.nnzBeforeMerge = vis.A.nnzBeforeMerge;
+  }
+  const SparseRows& A = o.skipUnoccluded ? vis.A : allRows;
   rep.irRows = int64_t(A.rows());
   rep.nnz = int64_t(A.nnz());
   rep.nnzBeforeMerge = A.nnzBeforeMerge;
   rep.bounceEnergy.clear();
   bool runIr = o.bounces > 0 && (A.nnz() > 0 || !o.skipUnoccluded);
-  if (!runIr || A.rows() == 0) {
+  if (!runIr || A.rows() == 0 || (o.skipUnoccluded && A.nnz() == 0)) {
     rep.irSkipped = true;
     rep.bouncesRun = 0;
     rep.irMs = ir.ms();
