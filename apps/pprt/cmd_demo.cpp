@@ -160,6 +160,23 @@ void addDemoCommand(CLI::App& app, std::function<int()>& run) {
       const char* report = nullptr;
       pprt::check(pprtGetBakeReport(bake.get(), &report), dev.get());
       if (!quiet) printBakeReport(report);
+
+      // A picture of the last level, relit under the sky it was baked for.
+      const int w = 800, h = 500;
+      int64_t nv = pprt::transportInt(t, "vertices", dev.get());
+      std::vector<float> rgb(size_t(3 * nv)), image(size_t(3 * w * h)), coverage(size_t(w * h));
+      pprt::check(pprtRelight(t.get(), env.get(), rgb.data(), rgb.size()), dev.get());
+      PPRTCamera cam{};
+      pprt::check(pprtRenderDefaultCamera(t.get(), 35.0, 25.0, 0.0, 40.0, double(w) / h, &cam), dev.get());
+      pprt::check(pprtRenderImage(t.get(), rgb.data(), rgb.size(), env.get(), &cam, w, h, 2, image.data(), coverage.data()),
+                  dev.get());
+      double ev = 0;
+      pprt::check(pprtImageAutoExposure(image.data(), coverage.data(), w, h, &ev), nullptr);
+      std::vector<uint8_t> srgb(image.size());
+      pprt::check(pprtToneMapImage(image.data(), w, h, ev, srgb.data()), nullptr);
+      std::string png = outDir + "/demo.png";
+      pprt::check(pprtWriteImagePNG(png.c_str(), srgb.data(), w, h), nullptr);
+      std::printf("wrote %s\n", png.c_str());
       return 0;
     };
   });

@@ -28,7 +28,7 @@ EnvironmentMap defaultSky() {
         r = float(0.35 - 0.15 * t), g = float(0.3 - 0.13 * t), b = float(0.25 - 0.1 * t);
       }
       double angle = std::acos(std::max(-1.0, std::min(1.0, dot(d, sun))));
-      double glow = std::exp(-std::pow(angle / 0.05, 2.0)) * 400.0;  // ~3 degree soft sun
+      double glow = std::exp(-std::pow(angle / 0.05, 2.0)) * 1500.0;  // ~3 degree soft sun, about 3x the sky's irradiance
       float* p = &env.rgb[(size_t(y) * env.width + x) * 3];
       p[0] = r + float(glow * 1.0);
       p[1] = g + float(glow * 0.9);
