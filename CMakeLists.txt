@@ -59,5 +59,7 @@ configure_package_config_file(cmake/pprtConfig.cmake.in ${CMAKE_BINARY_DIR}/pprt
 write_basic_package_version_file(${CMAKE_BINARY_DIR}/pprtConfigVersion.cmake COMPATIBILITY SameMajorVersion)
 install(FILES ${CMAKE_BINARY_DIR}/pprtConfig.cmake ${CMAKE_BINARY_DIR}/pprtConfigVersion.cmake
   DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/pprt)
+# pprt.pc finds its prefix relative to itself, so an installed tree can be moved.
+file(RELATIVE_PATH PPRT_PC_UP "/${CMAKE_INSTALL_LIBDIR}/pkgconfig" "/")
 configure_file(cmake/pprt.pc.in ${CMAKE_BINARY_DIR}/pprt.pc @ONLY)
 install(FILES ${CMAKE_BINARY_DIR}/pprt.pc DESTINATION ${CMAKE_INSTALL_LIBDIR}/pkgconfig)

@@ -321,7 +321,7 @@ BakeResult runBake(const std::shared_ptr<ClDevice>& dev, const std::shared_ptr<c
   const int threads = o.threads > 0 ? o.threads : dev->threads();
 
   Timer bvhTimer;
-  SceneBvh bvh(dev->embree(), scene);
+  SceneBvh bvh(dev->embree(), scene, o.progressive ? RTC_BUILD_QUALITY_MEDIUM : RTC_BUILD_QUALITY_HIGH);
   double bvhMs = bvhTimer.ms();
   std::string embreeError = dev->takeEmbreeError();
   if (!embreeError.empty()) fail(PPRT_ERROR_EMBREE, embreeError);

@@ -9,7 +9,7 @@
 
 namespace pprt {
 
-SceneBvh::SceneBvh(RTCDevice device, const SceneData& scene) {
+SceneBvh::SceneBvh(RTCDevice device, const SceneData& scene, RTCBuildQuality quality) {
   // Centre on the bounding box in double so a scene far from the origin keeps float precision.
   Vec3 lo(1e300, 1e300, 1e300), hi(-1e300, -1e300, -1e300);
   size_t nv = scene.vertexCount();
@@ -55,7 +55,7 @@ SceneBvh::SceneBvh(RTCDevice device, const SceneData& scene) {
   }
   scene_ = rtcNewScene(device);
   if (!scene_) fail(PPRT_ERROR_EMBREE, "rtcNewScene failed");
-  rtcSetSceneBuildQuality(scene_, RTC_BUILD_QUALITY_HIGH);
+  rtcSetSceneBuildQuality(scene_, quality);
   RTCGeometry geom = rtcNewGeometry(device, RTC_GEOMETRY_TYPE_TRIANGLE);
   rtcSetSharedGeometryBuffer(geom, RTC_BUFFER_TYPE_VERTEX, 0, RTC_FORMAT_FLOAT3, vertices_.data(), 0,
                              3 * sizeof(float), nv);

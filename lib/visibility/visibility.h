@@ -20,7 +20,9 @@ namespace pprt {
 // Embree BVH of a scene's kept triangles, centred on the bounding box (precision far from the origin).
 class SceneBvh {
 public:
-  SceneBvh(RTCDevice device, const SceneData& scene);
+  // quality: Embree's build quality; HIGH (spatial splits) traces faster, MEDIUM builds ~2.5x faster
+  // (progressive bakes use it: the first level is published sooner).
+  SceneBvh(RTCDevice device, const SceneData& scene, RTCBuildQuality quality = RTC_BUILD_QUALITY_HIGH);
   ~SceneBvh();
   SceneBvh(const SceneBvh&) = delete;
   SceneBvh& operator=(const SceneBvh&) = delete;

@@ -1,0 +1,104 @@
+// pprt-bench-progressive MESH [--levels 4] [--bounces 2] [--csv progressive.csv]
+// Time from the bake call to each level's publication, progressive levels 0..R, with a cold and a
+// warm PoCL kernel cache and with the trace/IR overlap on and off; each configuration in its own
+// child process (a fresh POCL_CACHE_DIR for "cold"). The scene is loaded and the device created
+// before the clock starts, as in an editor that keeps both; the kernels build in the background
+// from device creation on, so a cold build overlaps the BVH build.
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <cstdio>
+#include <cstdlib>
+#include <string>
+#include <vector>
+
+#include "core/sysinfo.h"
+#include "scene/scene.h"
+#include "transport/bake.h"
+
+using namespace pprt;
+
+int main(int argc, char** argv) {
+  std::string mesh, csv = "bench_progressive.csv";
+  int levels = 4, bounces = 2;
+  for (int i = 1; i < argc; ++i) {
+    std::string a = argv[i];
+    if (a == "--levels" && i + 1 < argc) levels = std::stoi(argv[++i]);
+    else if (a == "--bounces" && i + 1 < argc) bounces = std::stoi(argv[++i]);
+    else if (a == "--csv" && i + 1 < argc) csv = argv[++i];
+    else if (a[0] != '-') mesh = a;
+  }
+  if (mesh.empty()) {
+    std::fprintf(stderr, "usage: pprt-bench-progressive MESH [--levels 4] [--bounces 2] [--csv FILE]\n");
+    return 2;
+  }
+  const char* paper[] = {"456", "1407", "5566", "26496", "-", "-"};  // Table 2, V2, 17,730-vertex bunny, 12 nodes
+  FILE* out = std::fopen(csv.c_str(), "w");
+  if (out) std::fprintf(out, "cache,overlap,level,cells,rays_traced,rays_reused,published_ms,paper_v2_ms\n");
+  std::string cold = "/tmp/pprt-bench-cold-cache-" + std::to_string(getpid());
+  struct Config {
+    const char* cache;
+    bool overlap;
+  } configs[] = {{"cold", true}, {"warm", true}, {"warm", false}};
+  std::printf("%s, %d bounces, grey albedo 0.8; times from the bake call (scene loaded, device created)\n", mesh.c_str(),
+              bounces);
+  std::printf("%-5s %-8s %6s %6s %10s %10s %12s %14s\n", "cache", "overlap", "level", "cells", "new rays", "reused",
+              "published ms", "paper V2 ms");
+  for (const Config& c : configs) {
+    int fds[2];
+    if (pipe(fds) != 0) return 1;
+    pid_t pid = fork();
+    if (pid == 0) {
+      close(fds[0]);
+      if (std::string(c.cache) == "cold") {
+        std::system(("rm -rf " + cold + " && mkdir -p " + cold).c_str());
+        setenv("POCL_CACHE_DIR", cold.c_str(), 1);
+      }
+      auto scene = std::make_shared<SceneData>(loadScene(mesh));
+      for (float& a : scene->albedo) a = 0.8f;
+      auto dev = std::make_shared<ClDevice>(std::map<std::string, std::string>{}, nullptr);
+      BakeOptions o;
+      o.level = levels;
+      o.bounces = bounces;
+      o.progressive = true;
+      o.overlap = c.overlap;
+      BakeCallbacks cb;
+      cb.onLevel = [&](const std::shared_ptr<Transport>&, const LevelReport& r) {
+        char line[256];
+        int n = std::snprintf(line, sizeof line, "%d %lld %lld %lld %.1f\n", r.level, (long long)r.cells,
+                              (long long)r.raysTraced, (long long)r.raysReused, r.publishedMs);
+        (void)!write(fds[1], line, size_t(n));
+        return true;
+      };
+      runBake(dev, scene, o, cb);
+      _exit(0);
+    }
+    close(fds[1]);
+    std::string text;
+    char buf[4096];
+    ssize_t n;
+    while ((n = read(fds[0], buf, sizeof buf)) > 0) text.append(buf, size_t(n));
+    close(fds[0]);
+    int status = 0;
+    waitpid(pid, &status, 0);
+    int level;
+    long long cells, traced, reused;
+    double ms;
+    const char* p = text.c_str();
+    int used = 0;
+    while (std::sscanf(p, "%d %lld %lld %lld %lf\n%n", &level, &cells, &traced, &reused, &ms, &used) == 5) {
+      p += used;
+      std::printf("%-5s %-8s %6d %6lld %10lld %10lld %12.1f %14s\n", c.cache, c.overlap ? "on" : "off", level, cells,
+                  traced, reused, ms, paper[level < 6 ? level : 5]);
+      if (out)
+        std::fprintf(out, "%s,%s,%d,%lld,%lld,%lld,%.1f,%s\n", c.cache, c.overlap ? "on" : "off", level, cells, traced,
+                     reused, ms, paper[level < 6 ? level : 5]);
+    }
+  }
+  std::system(("rm -rf " + cold).c_str());
+  if (out) {
+    std::fclose(out);
+    std::printf("wrote %s\n", csv.c_str());
+  }
+  return 0;
+}
