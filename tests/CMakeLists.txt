@@ -30,7 +30,13 @@ target_include_directories(pprt_api_c99 PRIVATE ${CMAKE_SOURCE_DIR}/include ${CM
 set_target_properties(pprt_api_c99 PROPERTIES C_STANDARD 99 C_STANDARD_REQUIRED ON C_EXTENSIONS OFF)
 target_compile_options(pprt_api_c99 PRIVATE -Wall -Wextra -pedantic -Werror)
 
-# CLI end-to-end and install tests are shell scripts under tests/.
+# CLI end-to-end and install tests are shell scripts under tests/. They read real data from
+# $PPRT_DATA_DIR at test time, defaulting to ../shared/data next to the source tree.
+if(DEFINED ENV{PPRT_DATA_DIR})
+  set(PPRT_SHELL_DATA_DIR "$ENV{PPRT_DATA_DIR}")
+else()
+  get_filename_component(PPRT_SHELL_DATA_DIR "${CMAKE_SOURCE_DIR}/../shared/data" ABSOLUTE)
+endif()
 set(PPRT_SHELL_TESTS "")
 if(TARGET pprt_cli)
   file(GLOB PPRT_SHELL_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/cli_*.sh)
@@ -39,5 +45,5 @@ foreach(script ${PPRT_SHELL_TESTS})
   get_filename_component(name ${script} NAME_WE)
   add_test(NAME ${name} COMMAND bash ${script})
   set_tests_properties(${name} PROPERTIES TIMEOUT 900 ENVIRONMENT
-    "PPRT_BIN=$<TARGET_FILE_DIR:pprt_cli>;PPRT_SOURCE_DIR=${CMAKE_SOURCE_DIR};PPRT_BUILD_DIR=${CMAKE_BINARY_DIR};POCL_MAX_PTHREAD_COUNT=2")
+    "PPRT_BIN=$<TARGET_FILE_DIR:pprt_cli>;PPRT_SOURCE_DIR=${CMAKE_SOURCE_DIR};PPRT_BUILD_DIR=${CMAKE_BINARY_DIR};POCL_MAX_PTHREAD_COUNT=2;PPRT_DATA_DIR=${PPRT_SHELL_DATA_DIR}")
 endforeach()
