@@ -3,6 +3,9 @@
 // the machine's ceilings: raw Embree throughput for the same rays (rtcIntersect1 and rtcOccluded1
 // over the same origins and directions, no bookkeeping) and a STREAM-triad memory bandwidth, with
 // the fraction of each that the DS/IR stages reach.
+#include <sys/wait.h>
+#include <unistd.h>
+
 #include <algorithm>
 #include <atomic>
 #include <cmath>
@@ -133,7 +136,23 @@ int main(int argc, char** argv) {
     std::printf("pprt-bench: %s, %zu vertices (%lld unreferenced), %zu triangles, loaded in %.0f ms; %d threads, %s albedo\n",
                 mesh.c_str(), scene->vertexCount(), (long long)scene->unreferencedVertices, scene->triangleCount(), loadMs,
                 threads, rgb ? "RGB" : "grey");
-    double gbs = streamTriadGBs(threads);
+    // STREAM runs in a child first, so its 384 MiB of arrays never count in this process's peak.
+    double gbs = 0;
+    {
+      int fds[2];
+      if (pipe(fds) == 0) {
+        pid_t pid = fork();
+        if (pid == 0) {
+          double g = streamTriadGBs(threads);
+          (void)!write(fds[1], &g, sizeof g);
+          _exit(0);
+        }
+        close(fds[1]);
+        (void)!read(fds[0], &gbs, sizeof gbs);
+        close(fds[0]);
+        waitpid(pid, nullptr, 0);
+      }
+    }
     std::printf("STREAM triad: %.1f GB/s\n", gbs);
     SceneBvh bvh(dev->embree(), *scene);
     dev->waitForProgram();
