@@ -2,6 +2,7 @@
 
 #include <unistd.h>
 
+#include <chrono>
 #include <csignal>
 #include <cstdio>
 #include <nlohmann/json.hpp>
@@ -23,16 +24,29 @@ int Progress::callback(void* user, int level, const char* stage, double done, do
   if (interrupted) return 0;
   if (p->quiet) return 1;
   double fraction = total > 0 ? done / total : 1.0;
+  // ETA of the current stage from its own elapsed time (stages differ too much to share a rate).
+  auto now = std::chrono::steady_clock::now();
+  if (p->stage != stage || p->level != level || fraction < p->lastFraction) {
+    p->stage = stage;
+    p->level = level;
+    p->stageStart = now;
+    p->lastPrint = -1;
+  }
+  p->lastFraction = fraction;
+  double elapsed = std::chrono::duration<double>(now - p->stageStart).count();
+  double eta = fraction > 0.02 ? elapsed * (1.0 - fraction) / fraction : -1.0;
+  char etaText[32] = "--";
+  if (eta >= 0) std::snprintf(etaText, sizeof etaText, "%.1f s", eta);
   if (p->tty) {
     int width = 30, filled = int(fraction * width + 0.5);
     std::string bar(size_t(filled), '#');
     bar.resize(size_t(width), '.');
-    std::fprintf(stderr, "\r  level %d  %-5s [%s] %5.1f%%   ", level, stage, bar.c_str(), 100.0 * fraction);
+    std::fprintf(stderr, "\r  level %d  %-5s [%s] %5.1f%%  ETA %-8s", level, stage, bar.c_str(), 100.0 * fraction, etaText);
     std::fflush(stderr);
-  } else if (fraction >= p->lastPrint + 0.25 || fraction >= 1.0) {
+  } else if (fraction >= p->lastPrint + 0.25 || (fraction >= 1.0 && p->lastPrint < 1.0)) {
     // Plain lines for logs: at most every quarter of a stage.
-    if (fraction < 1.0 || p->lastPrint < 1.0) std::fprintf(stderr, "  level %d %s %.0f%%\n", level, stage, 100.0 * fraction);
-    p->lastPrint = fraction >= 1.0 ? -1 : fraction;
+    std::fprintf(stderr, "  level %d %s %.0f%% (ETA %s)\n", level, stage, 100.0 * fraction, etaText);
+    p->lastPrint = fraction;
   }
   return 1;
 }

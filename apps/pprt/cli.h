@@ -3,6 +3,7 @@
 #include <CLI/CLI.hpp>
 
 #include <atomic>
+#include <chrono>
 #include <functional>
 #include <string>
 #include <vector>
@@ -16,6 +17,7 @@ void addBakeCommand(CLI::App& app, std::function<int()>& run);
 void addRelightCommand(CLI::App& app, std::function<int()>& run);
 void addDemoCommand(CLI::App& app, std::function<int()>& run);
 void addBenchCommand(CLI::App& app, std::function<int()>& run);
+void addReferenceCommand(CLI::App& app, std::function<int()>& run);
 void addRenderCommand(CLI::App& app, std::function<int()>& run);
 void addEnvCommand(CLI::App& app, std::function<int()>& run);
 
@@ -26,7 +28,10 @@ void installSignalHandlers();
 struct Progress {
   bool quiet = false;
   bool tty = false;
-  double lastPrint = -1;
+  double lastPrint = -1, lastFraction = 0;
+  std::string stage;
+  int level = -1;
+  std::chrono::steady_clock::time_point stageStart;
   static int callback(void* user, int level, const char* stage, double done, double total);
   void finish();
 };
