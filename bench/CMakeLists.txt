@@ -11,3 +11,7 @@ target_compile_options(pprt-bench-skips PRIVATE ${PPRT_WARNINGS})
 add_executable(pprt-bench-progressive bench_progressive.cpp)
 target_link_libraries(pprt-bench-progressive PRIVATE pprt_core)
 target_compile_options(pprt-bench-progressive PRIVATE ${PPRT_WARNINGS})
+# Run time against error (issue 7): reference, sweep, CSV + PNG + markdown under docs/. Long: not a test.
+add_executable(pprt-time-vs-error time_vs_error.cpp)
+target_link_libraries(pprt-time-vs-error PRIVATE pprt_core)
+target_compile_options(pprt-time-vs-error PRIVATE ${PPRT_WARNINGS})

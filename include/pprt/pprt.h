@@ -257,19 +257,31 @@ PPRT_API PPRTError pprtWriteImagePNG(const char* path, const uint8_t* srgb, int 
 PPRT_API PPRTError pprtWriteImageEXR(const char* path, const float* rgb, int width, int height);
 
 /* ---- reference (ground truth) ---------------------------------------------------------- */
+/* How pprtReferenceRadiance draws directions. Continuations are always cosine-weighted about the
+ * shading normal. COSINE: nothing else (escaping rays see the environment). MIS: at every surface
+ * point also one sample of the environment in proportion to its luminance, with a shadow ray, the
+ * two combined by multiple importance sampling (power heuristic): the same expectation, much less
+ * variance under light probes. AUTO: MIS for image maps, COSINE for constant ones (exact there). */
+typedef enum PPRTReferenceSampling {
+  PPRT_REFERENCE_SAMPLING_AUTO = 0,
+  PPRT_REFERENCE_SAMPLING_COSINE = 1,
+  PPRT_REFERENCE_SAMPLING_MIS = 2
+} PPRTReferenceSampling;
+
 /* Per-vertex exitant radiance of a scene under a committed environment by Monte Carlo path tracing
  * in double precision over the continuous sphere, independent of the bake (it shares only the scene,
- * the environment lookup and Embree): cosine-weighted directions, the radiance at each true hit
- * point computed recursively (not interpolated from vertices) up to `bounces` reflections (0 =
- * direct lighting only), one-sided surfaces judged by the shading normal as in the bake, escaping
- * rays see the environment by point (bilinear) lookup. `samples` (>= 2) paths per vertex, each from
- * its own random stream of (seed, vertex, sample): bit-identical results on any thread count.
- * threads: 0 = the device's setting. rgb: 3*vertices floats (count), the mean; stdError: NULL or
- * 3*vertices floats, the standard error of each mean (sample standard deviation / sqrt(samples)).
- * Unreferenced vertices and vertices without a normal get 0. Blocking; costs about
- * vertices * samples * (1 + mean number of reflections) rays. */
+ * the environment lookup and Embree): the radiance at each true hit point is computed recursively
+ * (not interpolated from vertices) up to `bounces` reflections (0 = direct lighting only), surfaces
+ * are one-sided and judged by the shading normal as in the bake, the environment is seen by point
+ * (bilinear) lookup. `samples` (>= 2) paths per vertex, each from its own random stream of (seed,
+ * vertex, sample): bit-identical results on any thread count. threads: 0 = the device's setting.
+ * rgb: 3*vertices floats (count), the mean; stdError: NULL or 3*vertices floats, the standard error
+ * of each mean (sample standard deviation / sqrt(samples)). Unreferenced vertices and vertices
+ * without a normal get 0. Blocking; costs about vertices * samples * (1 + reflections) rays, twice
+ * that with MIS. */
 PPRT_API PPRTError pprtReferenceRadiance(PPRTScene scene, PPRTEnvironment env, int bounces, int64_t samples,
-                                         uint64_t seed, int threads, float* rgb, float* stdError, size_t count);
+                                         uint64_t seed, PPRTReferenceSampling sampling, int threads, float* rgb,
+                                         float* stdError, size_t count);
 /* The radiance PLY of DESIGN §5 for a scene's geometry and normals (e.g. of pprtReferenceRadiance).
  * Atomic write. */
 PPRT_API PPRTError pprtSaveSceneRadiancePLY(PPRTScene scene, const float* rgb, size_t count, const char* path);

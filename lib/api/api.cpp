@@ -881,7 +881,7 @@ PPRTError pprtWriteImageEXR(const char* path, const float* rgb, int width, int h
 extern "C" {
 
 PPRTError pprtReferenceRadiance(PPRTScene scene, PPRTEnvironment env, int bounces, int64_t samples, uint64_t seed,
-                                int threads, float* rgb, float* stdError, size_t count) {
+                                PPRTReferenceSampling sampling, int threads, float* rgb, float* stdError, size_t count) {
   PPRT_TRY(deviceOf(scene))
   PPRT_CHECK_NULL(scene, "scene");
   PPRT_CHECK_NULL(env, "environment");
@@ -894,8 +894,14 @@ PPRTError pprtReferenceRadiance(PPRTScene scene, PPRTEnvironment env, int bounce
   if (bounces < 0 || bounces > 1000) fail(PPRT_ERROR_INVALID_ARGUMENT, "bounces must be in 0..1000");
   if (samples < 2) fail(PPRT_ERROR_INVALID_ARGUMENT, "samples must be at least 2");
   if (threads < 0 || threads > 1024) fail(PPRT_ERROR_INVALID_ARGUMENT, "threads must be in 0..1024");
+  if (sampling != PPRT_REFERENCE_SAMPLING_AUTO && sampling != PPRT_REFERENCE_SAMPLING_COSINE &&
+      sampling != PPRT_REFERENCE_SAMPLING_MIS)
+    fail(PPRT_ERROR_INVALID_ARGUMENT, "unknown sampling " + std::to_string(int(sampling)) + " (AUTO, COSINE or MIS)");
   const EnvironmentMap& map = committedMap(env);
   ReferenceOptions o;
+  o.sampling = sampling == PPRT_REFERENCE_SAMPLING_COSINE ? ReferenceSampling::Cosine
+               : sampling == PPRT_REFERENCE_SAMPLING_MIS  ? ReferenceSampling::Mis
+                                                          : ReferenceSampling::Auto;
   o.bounces = bounces;
   o.samples = samples;
   o.seed = seed;
