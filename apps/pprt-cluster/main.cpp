@@ -1,0 +1,107 @@
+// pprt-cluster: the progressive bake on an MPI cluster (rank 0 = master), plus helpers.
+//   mpiexec -n P pprt-cluster MESH --max-level R --bounces N --mode v1|v2|auto -o T.pprt
+//   pprt-cluster compare A.pprt B.pprt [--tolerance 1e-6]
+//   pprt-cluster make-scene sphere|sphere-plane|box|bunny-plane:PATH -o scene.ply [--detail N]
+//   mpiexec -n 3 pprt-cluster selftest-comm [--bytes N]
+//   pprt-cluster predict T.report.json --nodes 12 --link-mbs 117 --threads-per-node 4 --levels 0 4
+// The cluster layer (lib/cluster) is this tool's library: it sits on the engine's internals, which
+// the public C API does not expose (vertex-range visibility, shading of gathered visibility).
+#include <CLI/CLI.hpp>
+
+#include <cstdio>
+#include <fstream>
+
+#include "cluster/cluster.h"
+
+int main(int argc, char** argv) {
+  using namespace pprt::cluster;
+  CLI::App app{"pprt-cluster: progressive precomputed radiance transfer on an MPI cluster"};
+  ClusterOptions o;
+  app.add_option("mesh", o.mesh, "input mesh (PLY, OBJ, OFF, STL); every rank reads it");
+  app.add_option("-o,--output", o.output, "output transport (.pprt); every level also as T.L{r}.pprt")->capture_default_str();
+  app.add_option("--max-level,--level", o.maxLevel, "last direction level r (6*4^r cells)")->capture_default_str()->check(CLI::Range(0, 7));
+  app.add_option("--bounces", o.bounces, "IR bounce cap")->capture_default_str()->check(CLI::Range(0, 1000));
+  app.add_option("--threshold", o.threshold, "a chunk stops when a bounce adds less than this fraction of its energy")->capture_default_str();
+  app.add_option("--mode", o.mode, "v1 (IR on the workers), v2 (IR on the master), auto (the model picks the last level's)")
+      ->capture_default_str()->check(CLI::IsMember({"v1", "v2", "auto"}));
+  app.add_option("--albedo", o.albedo, "one albedo R,G,B (default: file colours, else 0.8)");
+  app.add_option("--env", o.env, "relight each level under this environment to radiance.L{r}.ply");
+  app.add_option("--env-layout", o.envLayout, "environment layout")->capture_default_str();
+  app.add_option("--radiance-out", o.radianceOut, "with --env: radiance PLY name (per level .L{r})")->capture_default_str();
+  app.add_option("--threads", o.threads, "threads per rank (0 = the node's cores / ranks on the node)")->capture_default_str();
+  app.add_flag("--resume", o.resume, "continue after the last intact level file of a failed run");
+  app.add_option("--timeline", o.timeline, "prefix of the timeline CSV/PNG and the levels CSV (default: OUTPUT.timeline)");
+  app.add_option("--report", o.report, "JSON report (default: OUTPUT.report.json)");
+  bool noCompress = false, noAdaptive = false, noSkipHorizon = false, noSkipGrey = false, noSkipUnoccluded = false, noReuse = false;
+  app.add_flag("--no-compress", noCompress, "broadcast raw instead of zlib (measurement)");
+  app.add_flag("--no-adaptive", noAdaptive, "run every bounce up to --bounces");
+  app.add_flag("--no-skip-horizon", noSkipHorizon, "trace cells below the horizon too");
+  app.add_flag("--no-skip-grey", noSkipGrey, "three channels for a grey albedo");
+  app.add_flag("--no-skip-unoccluded", noSkipUnoccluded, "run IR even when nothing is occluded");
+  app.add_flag("--no-reuse-rays", noReuse, "retrace every level's rays");
+  app.add_flag("-q,--quiet", o.quiet, "print nothing but errors");
+  // Tuning and tests.
+  app.add_option("--heartbeat-timeout", o.heartbeatTimeout, "seconds of silence after which a rank is declared dead")->capture_default_str();
+  app.add_option("--task-factor", o.taskFactor, "task size = remaining / (factor * workers)")->capture_default_str();
+  app.add_option("--task-min", o.taskMin, "smallest task (vertices)")->capture_default_str();
+  app.add_option("--shuffle-tasks", o.shuffleSeed, "hand tasks out in a seeded random order (tests)");
+  app.add_option("--max-message", o.maxMessageBytes, "largest single MPI message in bytes (tests lower it)")->capture_default_str();
+  app.add_option("--block-bytes", o.blockBytes, "broadcast block size")->capture_default_str();
+  app.add_option("--inject-fault", o.injectFault, "tests: rank=R,kind=error|opencl|kill|hang[,level=L][,task=N]")->group("");
+
+  std::string ca, cb;
+  double tolerance = 1e-6;
+  CLI::App* compare = app.add_subcommand("compare", "max relative difference of two .pprt files (exit 1 above --tolerance)");
+  compare->add_option("a", ca)->required();
+  compare->add_option("b", cb)->required();
+  compare->add_option("--tolerance", tolerance)->capture_default_str();
+  std::string kind, scenePath;
+  int detail = 1;
+  CLI::App* make = app.add_subcommand("make-scene", "write a procedural scene: sphere, sphere-plane, box, bunny-plane:PATH");
+  make->add_option("kind", kind)->required();
+  make->add_option("-o,--output", scenePath)->required();
+  make->add_option("--detail", detail)->capture_default_str();
+  uint64_t testBytes = 3000000;
+  CLI::App* self = app.add_subcommand("selftest-comm", "MPI: broadcast (zlib and raw) and chunked p2p round trip");
+  self->add_option("--bytes", testBytes)->capture_default_str();
+  std::string reportPath, predictOut;
+  int nodes = 12;
+  double linkMBs = 117, threadsPerNode = 4;
+  std::vector<int> levelRange{0, 4};
+  CLI::App* predict = app.add_subcommand("predict", "the threshold model's times for another cluster, from a run's report");
+  predict->add_option("report", reportPath)->required();
+  predict->add_option("--nodes", nodes)->capture_default_str();
+  predict->add_option("--link-mbs", linkMBs, "link bandwidth, MB/s (Gigabit Ethernet: 117)")->capture_default_str();
+  predict->add_option("--threads-per-node", threadsPerNode)->capture_default_str();
+  predict->add_option("--levels", levelRange)->expected(2);
+  predict->add_option("--json", predictOut, "also write the prediction as JSON");
+  CLI11_PARSE(app, argc, argv);
+  o.compress = !noCompress;
+  o.adaptive = !noAdaptive;
+  o.skipHorizon = !noSkipHorizon;
+  o.skipGrey = !noSkipGrey;
+  o.skipUnoccluded = !noSkipUnoccluded;
+  o.reuseRays = !noReuse;
+  try {
+    if (*compare) return compareTransports(ca, cb, tolerance);
+    if (*make) {
+      makeScene(kind, scenePath, detail);
+      return 0;
+    }
+    if (*predict) {
+      std::string j = predictSetup(reportPath, nodes, linkMBs, threadsPerNode, levelRange[0], levelRange[1]);
+      if (!predictOut.empty()) std::ofstream(predictOut) << j << "\n";
+      return 0;
+    }
+    MpiSession mpi(&argc, &argv);
+    if (*self) return selfTestComm(testBytes, o.blockBytes == (size_t(4) << 20) ? 256 << 10 : o.blockBytes, o.maxMessageBytes == (size_t(1) << 30) ? 100000 : o.maxMessageBytes);
+    if (o.mesh.empty()) {
+      if (mpi.rank() == 0) std::fprintf(stderr, "pprt-cluster: error: no mesh given (see --help)\n");
+      return 2;
+    }
+    return runCluster(o);
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "pprt-cluster: error: %s\n", e.what());
+    return 1;
+  }
+}

@@ -1,0 +1,404 @@
+#include "cluster/parts.h"
+
+#include <algorithm>
+#include <cstring>
+
+#include "core/sysinfo.h"
+#include "sphere/cells.h"
+
+namespace pprt::cluster {
+
+VisPart extractPart(const Visibility& vis, uint64_t begin, uint64_t end) {
+  VisPart p;
+  p.begin = begin;
+  p.end = end;
+  p.wordsPerRow = vis.wordsPerRow;
+  const size_t n = size_t(end - begin);
+  p.entryCount.resize(n);
+  p.straddleCount.resize(n);
+  for (size_t i = 0; i < n; ++i) {
+    size_t v = size_t(begin) + i;
+    p.entryCount[i] = uint32_t(vis.rowStart[v + 1] - vis.rowStart[v]);
+    p.straddleCount[i] = vis.straddleStart[v + 1] - vis.straddleStart[v];
+  }
+  p.entries.assign(vis.entries.begin() + long(vis.rowStart[begin]), vis.entries.begin() + long(vis.rowStart[end]));
+  p.straddleCells.assign(vis.straddleCells.begin() + vis.straddleStart[begin],
+                         vis.straddleCells.begin() + vis.straddleStart[end]);
+  p.mask.assign(vis.occludedMask.begin() + long(begin * vis.wordsPerRow),
+                vis.occludedMask.begin() + long(end * vis.wordsPerRow));
+  const SparseRows& A = vis.A;
+  for (size_t r = 0; r < A.rows(); ++r) {
+    uint32_t v = A.rowVertex[r];
+    if (v < begin || v >= end) continue;
+    p.A.rowVertex.push_back(v);
+    p.A.cols.insert(p.A.cols.end(), A.cols.begin() + A.rowPtr[r], A.cols.begin() + A.rowPtr[r + 1]);
+    p.A.vals.insert(p.A.vals.end(), A.vals.begin() + A.rowPtr[r], A.vals.begin() + A.rowPtr[r + 1]);
+    p.A.rowPtr.push_back(uint32_t(p.A.cols.size()));
+  }
+  // A computeVisibility over [begin, end) counts only its own rays and pairs.
+  p.A.nnzBeforeMerge = A.nnzBeforeMerge;
+  p.raysTraced = vis.raysTraced;
+  p.raysReused = vis.raysReused;
+  p.cellsBelowHorizon = vis.cellsBelowHorizon;
+  p.occludedRays = vis.occludedRays;
+  p.backFaceHits = vis.backFaceHits;
+  return p;
+}
+
+void writePart(ByteWriter& w, const VisPart& p) {
+  w.put(p.begin);
+  w.put(p.end);
+  w.put(p.wordsPerRow);
+  w.putVec(p.entryCount);
+  w.putVec(p.entries);
+  w.putVec(p.straddleCount);
+  w.putVec(p.straddleCells);
+  w.putVec(p.mask);
+  w.putVec(p.A.rowVertex);
+  w.putVec(p.A.rowPtr);
+  w.putVec(p.A.cols);
+  w.putVec(p.A.vals);
+  w.put(p.A.nnzBeforeMerge);
+  int64_t c[5] = {p.raysTraced, p.raysReused, p.cellsBelowHorizon, p.occludedRays, p.backFaceHits};
+  w.put(c);
+}
+
+VisPart readPart(ByteReader& r) {
+  VisPart p;
+  p.begin = r.get<uint64_t>();
+  p.end = r.get<uint64_t>();
+  p.wordsPerRow = r.get<uint32_t>();
+  p.entryCount = r.getVec<uint32_t>();
+  p.entries = r.getVec<OccludedEntry>();
+  p.straddleCount = r.getVec<uint32_t>();
+  p.straddleCells = r.getVec<uint32_t>();
+  p.mask = r.getVec<uint32_t>();
+  p.A.rowVertex = r.getVec<uint32_t>();
+  p.A.rowPtr = r.getVec<uint32_t>();
+  p.A.cols = r.getVec<uint32_t>();
+  p.A.vals = r.getVec<float>();
+  p.A.nnzBeforeMerge = r.get<int64_t>();
+  int64_t c[5];
+  r.take(c, sizeof c);
+  p.raysTraced = c[0];
+  p.raysReused = c[1];
+  p.cellsBelowHorizon = c[2];
+  p.occludedRays = c[3];
+  p.backFaceHits = c[4];
+  // Consistency, so a corrupt result is reported here rather than read out of bounds later.
+  const size_t n = size_t(p.end - p.begin);
+  uint64_t entries = 0, straddle = 0;
+  for (uint32_t c0 : p.entryCount) entries += c0;
+  for (uint32_t c0 : p.straddleCount) straddle += c0;
+  bool ok = p.end >= p.begin && p.entryCount.size() == n && p.straddleCount.size() == n && entries == p.entries.size() &&
+            straddle == p.straddleCells.size() && p.mask.size() == n * size_t(p.wordsPerRow) &&
+            p.A.rowPtr.size() == p.A.rowVertex.size() + 1 && p.A.cols.size() == p.A.vals.size() &&
+            (p.A.rowPtr.empty() || p.A.rowPtr.back() == p.A.cols.size());
+  if (!ok) fail(PPRT_ERROR_INVALID_ARGUMENT, "visibility part [" + std::to_string(p.begin) + ", " + std::to_string(p.end) + ") is inconsistent");
+  return p;
+}
+
+Visibility assembleVisibility(std::vector<VisPart>& parts, size_t nv, int level) {
+  Timer timer;
+  std::sort(parts.begin(), parts.end(), [](const VisPart& a, const VisPart& b) { return a.begin < b.begin; });
+  uint64_t at = 0;
+  for (const VisPart& p : parts) {
+    if (p.begin != at) break;
+    at = p.end;
+  }
+  if (at != nv)
+    fail(PPRT_ERROR_INVALID_OPERATION, "task results do not tile the vertices (covered up to " + std::to_string(at) +
+                                           " of " + std::to_string(nv) + ")");
+  Visibility vis;
+  vis.level = level;
+  vis.cells = cellCount(level);
+  vis.wordsPerRow = uint32_t((vis.cells + 31) / 32);
+  size_t entries = 0, straddle = 0, rows = 0, nnz = 0;
+  for (const VisPart& p : parts) {
+    if (p.wordsPerRow != vis.wordsPerRow) fail(PPRT_ERROR_INVALID_ARGUMENT, "visibility part of another level");
+    entries += p.entries.size();
+    straddle += p.straddleCells.size();
+    rows += p.A.rows();
+    nnz += p.A.nnz();
+  }
+  if (nnz >= 0xffffffffull) fail(PPRT_ERROR_OUT_OF_MEMORY, "IR operator exceeds 2^32 non-zeros; use a lower level");
+  vis.rowStart.assign(nv + 1, 0);
+  vis.straddleStart.assign(nv + 1, 0);
+  vis.entries.reserve(entries);
+  vis.straddleCells.reserve(straddle);
+  vis.occludedMask.reserve(nv * vis.wordsPerRow);
+  vis.A.rowVertex.reserve(rows);
+  vis.A.rowPtr.reserve(rows + 1);
+  vis.A.cols.reserve(nnz);
+  vis.A.vals.reserve(nnz);
+  size_t v = 0;
+  for (VisPart& p : parts) {
+    for (size_t i = 0; i < p.entryCount.size(); ++i, ++v) {
+      vis.rowStart[v + 1] = vis.rowStart[v] + p.entryCount[i];
+      vis.straddleStart[v + 1] = vis.straddleStart[v] + p.straddleCount[i];
+    }
+    vis.entries.insert(vis.entries.end(), p.entries.begin(), p.entries.end());
+    vis.straddleCells.insert(vis.straddleCells.end(), p.straddleCells.begin(), p.straddleCells.end());
+    vis.occludedMask.insert(vis.occludedMask.end(), p.mask.begin(), p.mask.end());
+    uint32_t base = uint32_t(vis.A.cols.size());
+    vis.A.rowVertex.insert(vis.A.rowVertex.end(), p.A.rowVertex.begin(), p.A.rowVertex.end());
+    for (size_t r = 1; r < p.A.rowPtr.size(); ++r) vis.A.rowPtr.push_back(base + p.A.rowPtr[r]);
+    vis.A.cols.insert(vis.A.cols.end(), p.A.cols.begin(), p.A.cols.end());
+    vis.A.vals.insert(vis.A.vals.end(), p.A.vals.begin(), p.A.vals.end());
+    vis.A.nnzBeforeMerge += p.A.nnzBeforeMerge;
+    vis.raysTraced += p.raysTraced;
+    vis.raysReused += p.raysReused;
+    vis.cellsBelowHorizon += p.cellsBelowHorizon;
+    vis.occludedRays += p.occludedRays;
+    vis.backFaceHits += p.backFaceHits;
+    p = VisPart();  // free as we go: the parts and the whole would double the peak
+  }
+  for (size_t i = 0; i < nv; ++i)
+    if (vis.rowStart[i + 1] > vis.rowStart[i]) ++vis.rowsWithOcclusion;
+  vis.mergeMs = timer.ms();
+  return vis;
+}
+
+void writeParentRows(ByteWriter& w, const Visibility& parent, uint64_t begin, uint64_t end) {
+  std::vector<uint32_t> counts(size_t(end - begin));
+  for (size_t i = 0; i < counts.size(); ++i)
+    counts[i] = uint32_t(parent.rowStart[begin + i + 1] - parent.rowStart[begin + i]);
+  w.putVec(counts);
+  w.putVec(parent.entries.data() + parent.rowStart[begin], size_t(parent.rowStart[end] - parent.rowStart[begin]));
+}
+
+Visibility readParentRows(ByteReader& r, size_t nv, int parentLevel, uint64_t begin, uint64_t end) {
+  Visibility p;
+  p.level = parentLevel;
+  p.cells = cellCount(parentLevel);
+  std::vector<uint32_t> counts = r.getVec<uint32_t>();
+  p.entries = r.getVec<OccludedEntry>();
+  if (counts.size() != end - begin || end > nv)
+    fail(PPRT_ERROR_INVALID_ARGUMENT, "parent rows do not match the task's range");
+  p.rowStart.assign(nv + 1, 0);
+  uint64_t at = 0;
+  for (size_t v = 0; v < nv; ++v) {
+    if (v >= begin && v < end) at += counts[v - begin];
+    p.rowStart[v + 1] = at;
+  }
+  if (at != p.entries.size()) fail(PPRT_ERROR_INVALID_ARGUMENT, "parent rows: entry count mismatch");
+  const uint32_t parentCells = uint32_t(p.cells);
+  for (const OccludedEntry& e : p.entries)
+    if (e.cell >= parentCells) fail(PPRT_ERROR_INVALID_ARGUMENT, "parent rows: cell index out of range");
+  return p;
+}
+
+std::vector<float> directRows(const std::shared_ptr<ClDevice>& dev, const SceneData& scene, const VisPart& part,
+                              int level, uint32_t channels, const BakeOptions& options) {
+  const size_t b = size_t(part.begin), n = size_t(part.end - part.begin);
+  SceneData sub;
+  sub.positions.assign(scene.positions.begin() + long(3 * b), scene.positions.begin() + long(3 * (b + n)));
+  sub.normals.assign(scene.normals.begin() + long(3 * b), scene.normals.begin() + long(3 * (b + n)));
+  sub.albedo.assign(scene.albedo.begin() + long(3 * b), scene.albedo.begin() + long(3 * (b + n)));
+  Visibility sv;
+  sv.level = level;
+  sv.cells = cellCount(level);
+  sv.wordsPerRow = part.wordsPerRow;
+  sv.occludedMask = part.mask;
+  sv.straddleStart.assign(n + 1, 0);
+  for (size_t i = 0; i < n; ++i) sv.straddleStart[i + 1] = sv.straddleStart[i] + part.straddleCount[i];
+  sv.straddleCells = part.straddleCells;
+  sv.rowStart.assign(n + 1, 0);
+  BakeOptions o = options;
+  o.bounces = 0;  // DS only: the IR passes are separate tasks
+  LevelReport rep;
+  std::vector<float> out(size_t(channels) * n * size_t(sv.cells));
+  if (n == 0) return out;
+  std::shared_ptr<Transport> t = shadeVisibility(dev, sub, sv, o, channels, rep, BakeCallbacks{});
+  t->read(out.data());
+  return out;
+}
+
+float rowSum64(const float* p) {
+  float s[16], s8[8], s4[4];
+  for (int i = 0; i < 16; ++i) s[i] = (p[i] + p[16 + i]) + (p[32 + i] + p[48 + i]);
+  for (int i = 0; i < 8; ++i) s8[i] = s[i] + s[8 + i];
+  for (int i = 0; i < 4; ++i) s4[i] = s8[i] + s8[4 + i];
+  return (s4[0] + s4[1]) + (s4[2] + s4[3]);
+}
+
+void firstBounceChunk(const std::vector<float>& T, uint32_t channels, uint32_t nv, uint32_t cells, uint32_t chunk,
+                      float* out) {
+  const uint32_t start = chunk * kIrWidth, width = std::min<uint32_t>(kIrWidth, cells - start);
+  for (size_t row = 0; row < size_t(channels) * nv; ++row) {
+    const float* src = T.data() + row * cells;
+    float* dst = out + row * kIrWidth;
+    for (uint32_t k = 0; k < uint32_t(kIrWidth); ++k) {
+      if (k < width)
+        dst[k] = src[start + k];
+      else
+        dst[k] = chunk > 0 ? src[start - kIrWidth + k] : 0.0f;  // bake.cpp's stale P0 columns
+    }
+  }
+}
+
+void bounceMajorIr(const SparseRows& A, uint32_t ch, uint32_t nv, uint32_t cells, const BakeOptions& o,
+                   std::vector<float>& T, LevelReport& rep, std::vector<double>& activePerBounce, const BounceFn& bounce) {
+  const uint32_t nchunks = (cells + kIrWidth - 1) / kIrWidth;
+  const size_t chunkFloats = size_t(ch) * nv * kIrWidth, rows = A.rows();
+  std::vector<uint32_t> active(nchunks);
+  for (uint32_t k = 0; k < nchunks; ++k) active[k] = k;
+  std::vector<double> total(nchunks, 0.0);
+  rep.bounceEnergy.assign(size_t(o.bounces) + 1, 0.0);
+  rep.bouncesRun = 0;
+  activePerBounce.clear();
+  // Bounce 1 reads T0's chunks as runBake's IR does; their energies start each chunk's total.
+  std::vector<float> prev(chunkFloats * nchunks);
+  for (uint32_t k = 0; k < nchunks; ++k) {
+    float* p = prev.data() + k * chunkFloats;
+    firstBounceChunk(T, ch, nv, cells, k, p);
+    double e0 = 0;
+    for (size_t row = 0; row < size_t(ch) * nv; ++row) e0 += rowSum64(p + row * kIrWidth);
+    total[k] = e0;
+    rep.bounceEnergy[0] += e0;
+  }
+  for (int b = 1; b <= o.bounces && !active.empty(); ++b) {
+    std::vector<uint32_t> widths;
+    for (uint32_t k : active) widths.push_back(std::min<uint32_t>(kIrWidth, cells - k * kIrWidth));
+    std::vector<float> energy(active.size() * ch * rows, 0.0f), next(prev.size(), 0.0f);
+    bounce(b, prev, widths, energy, next);
+    activePerBounce.push_back(double(active.size()));
+    std::vector<uint32_t> keep;
+    std::vector<float> kept;
+    for (size_t c = 0; c < active.size(); ++c) {
+      const uint32_t k = active[c];
+      double eb = 0;
+      const float* ec = energy.data() + c * ch * rows;
+      for (size_t i = 0; i < size_t(ch) * rows; ++i) eb += ec[i];
+      rep.bounceEnergy[size_t(b)] += eb;
+      rep.bouncesRun = std::max(rep.bouncesRun, b);
+      total[k] += eb;
+      // T gains the bounce on A's rows (the kernel's float additions, in bounce order).
+      const uint32_t start = k * kIrWidth, width = widths[c];
+      const float* nc = next.data() + c * chunkFloats;
+      for (uint32_t cc = 0; cc < ch; ++cc)
+        for (uint32_t v : A.rowVertex) {
+          float* t = T.data() + (size_t(cc) * nv + v) * cells + start;
+          const float* s = nc + (size_t(cc) * nv + v) * kIrWidth;
+          for (uint32_t j = 0; j < width; ++j) t[j] += s[j];
+        }
+      if (o.adaptive && eb <= o.threshold * total[k]) continue;  // runBake's stop for this chunk
+      keep.push_back(k);
+      kept.insert(kept.end(), nc, nc + chunkFloats);
+    }
+    active.swap(keep);
+    prev.swap(kept);
+  }
+  rep.bounceEnergy.resize(size_t(rep.bouncesRun) + 1);
+}
+
+namespace {
+
+cl_mem makeBuffer(cl_context ctx, cl_mem_flags flags, size_t bytes, const void* host) {
+  cl_int s = CL_SUCCESS;
+  if (bytes == 0) {
+    flags &= ~cl_mem_flags(CL_MEM_USE_HOST_PTR | CL_MEM_COPY_HOST_PTR);
+    host = nullptr;
+  }
+  cl_mem m = clCreateBuffer(ctx, flags, std::max<size_t>(bytes, 16), const_cast<void*>(host), &s);
+  checkCL(s, "clCreateBuffer (cluster IR)");
+  return m;
+}
+
+template <typename T>
+void setArg(cl_kernel k, cl_uint i, const T& v) {
+  checkCL(clSetKernelArg(k, i, sizeof(T), &v), "clSetKernelArg (pprt_ir)");
+}
+
+void release(cl_mem& m) {
+  if (m) clReleaseMemObject(m);
+  m = nullptr;
+}
+
+}  // namespace
+
+RowIr::RowIr(std::shared_ptr<ClDevice> dev, const SceneData& scene, SparseRows A, uint32_t channels)
+    : dev_(std::move(dev)), A_(std::move(A)), albedo_(scene.albedo), vertices_(uint32_t(scene.vertexCount())),
+      channels_(channels) {
+  cl_context ctx = dev_->context();
+  const cl_mem_flags ro = CL_MEM_READ_ONLY | CL_MEM_USE_HOST_PTR;
+  rowPtr_ = makeBuffer(ctx, ro, A_.rowPtr.size() * 4, A_.rowPtr.data());
+  cols_ = makeBuffer(ctx, ro, A_.cols.size() * 4, A_.cols.data());
+  vals_ = makeBuffer(ctx, ro, A_.vals.size() * 4, A_.vals.data());
+  rowVertex_ = makeBuffer(ctx, ro, A_.rowVertex.size() * 4, A_.rowVertex.data());
+  albedoBuf_ = makeBuffer(ctx, ro, albedo_.size() * 4, albedo_.data());
+  const size_t chunkBytes = size_t(channels_) * vertices_ * kIrWidth * sizeof(float);
+  cur_ = makeBuffer(ctx, CL_MEM_READ_WRITE | CL_MEM_ALLOC_HOST_PTR, chunkBytes, nullptr);
+  scratch_ = makeBuffer(ctx, CL_MEM_READ_WRITE, chunkBytes, nullptr);
+}
+
+RowIr::~RowIr() {
+  release(rowPtr_);
+  release(cols_);
+  release(vals_);
+  release(rowVertex_);
+  release(albedoBuf_);
+  release(cur_);
+  release(scratch_);
+}
+
+void RowIr::run(const float* prev, const std::vector<uint32_t>& widths, uint64_t r0, uint64_t r1,
+                std::vector<float>& energy, std::vector<float>& values) {
+  if (r1 > A_.rows() || r0 > r1) fail(PPRT_ERROR_INVALID_ARGUMENT, "IR task rows out of range");
+  const size_t n = size_t(r1 - r0), nc = widths.size(), ch = channels_;
+  const size_t chunkFloats = ch * vertices_ * size_t(kIrWidth);
+  energy.assign(nc * ch * n, 0.0f);
+  values.assign(nc * ch * n * size_t(kIrWidth), 0.0f);
+  if (n == 0) return;
+  std::lock_guard<std::mutex> g(dev_->lock());
+  cl_context ctx = dev_->context();
+  cl_command_queue q = dev_->queue();
+  cl_kernel k = dev_->kernel("pprt_ir");
+  cl_mem energyBuf = makeBuffer(ctx, CL_MEM_READ_WRITE, ch * size_t(r1) * sizeof(float), nullptr);
+  struct Guard {
+    cl_mem& m;
+    ~Guard() { release(m); }
+  } eg{energyBuf};
+  for (size_t c = 0; c < nc; ++c) {
+    cl_mem prevBuf = makeBuffer(ctx, CL_MEM_READ_ONLY | CL_MEM_USE_HOST_PTR, chunkFloats * sizeof(float),
+                                prev + c * chunkFloats);
+    Guard pg{prevBuf};
+    const uint32_t rows = uint32_t(r1), cellsArg = uint32_t(kIrWidth), start = 0, width = widths[c];
+    // Same argument order as bake.cpp; the transport argument is a scratch chunk (the master
+    // accumulates T), and the global offset restricts the launch to rows [r0, r1).
+    setArg(k, 0, rowPtr_);
+    setArg(k, 1, cols_);
+    setArg(k, 2, vals_);
+    setArg(k, 3, rowVertex_);
+    setArg(k, 4, rows);
+    setArg(k, 5, vertices_);
+    setArg(k, 6, channels_);
+    setArg(k, 7, albedoBuf_);
+    setArg(k, 8, prevBuf);
+    setArg(k, 9, cur_);
+    setArg(k, 10, scratch_);
+    setArg(k, 11, cellsArg);
+    setArg(k, 12, start);
+    setArg(k, 13, width);
+    setArg(k, 14, energyBuf);
+    size_t offset = size_t(r0), global = (n + 63) / 64 * 64, local = 64;
+    checkCL(clEnqueueNDRangeKernel(q, k, 1, &offset, &global, &local, 0, nullptr, nullptr), "pprt_ir (cluster rows)");
+    for (size_t cc = 0; cc < ch; ++cc)
+      checkCL(clEnqueueReadBuffer(q, energyBuf, CL_FALSE, (cc * size_t(r1) + size_t(r0)) * sizeof(float), n * sizeof(float),
+                                  energy.data() + (c * ch + cc) * n, 0, nullptr, nullptr),
+              "read IR energy (cluster rows)");
+    cl_int s = CL_SUCCESS;
+    auto* mapped = static_cast<const float*>(clEnqueueMapBuffer(q, cur_, CL_TRUE, CL_MAP_READ, 0,
+                                                                chunkFloats * sizeof(float), 0, nullptr, nullptr, &s));
+    checkCL(s, "clEnqueueMapBuffer (cluster IR)");
+    for (size_t cc = 0; cc < ch; ++cc)
+      for (size_t i = 0; i < n; ++i) {
+        const float* src = mapped + (cc * vertices_ + A_.rowVertex[r0 + i]) * size_t(kIrWidth);
+        std::memcpy(values.data() + ((c * ch + cc) * n + i) * size_t(kIrWidth), src, kIrWidth * sizeof(float));
+      }
+    checkCL(clEnqueueUnmapMemObject(q, cur_, const_cast<float*>(mapped), 0, nullptr, nullptr), "clEnqueueUnmapMemObject");
+    checkCL(clFinish(q), "clFinish (cluster IR)");
+  }
+}
+
+}  // namespace pprt::cluster

@@ -1,0 +1,83 @@
+#!/usr/bin/env bash
+# pprt-cluster end to end under MPI (mpiexec -n 3, a small procedural scene, short runs for a
+# 2-core machine): the result equals the single-node bake for v1, v2 and auto (and for any task
+# order, tiny messages and blocks); the broadcast/zlib round trip; a failing worker (bad task,
+# OpenCL error, hung, killed) ends the job with a message naming the rank, within a bounded time;
+# --resume continues from the levels already written and still equals the single-node bake.
+set -euo pipefail
+pprt="$PPRT_BIN/pprt"
+cluster="${PPRT_BUILD_DIR:?}/apps/pprt-cluster/pprt-cluster"
+if [ ! -x "$cluster" ]; then echo "cli_cluster: pprt-cluster not built (PPRT_BUILD_CLUSTER=OFF); skipped"; exit 0; fi
+if ! command -v mpiexec > /dev/null; then echo "cli_cluster: no mpiexec; skipped"; exit 0; fi
+work=$(mktemp -d)
+trap 'rm -rf "$work"' EXIT
+cd "$work"
+fail() { echo "FAIL: $*"; exit 1; }
+mpi() { timeout 120 mpiexec -n 3 "$cluster" "$@"; }
+same() {  # same <a.pprt> <b.pprt>: max relative difference <= 1e-6
+  "$cluster" compare "$1" "$2" --tolerance 1e-6 || fail "$1 differs from $2"
+}
+
+"$cluster" make-scene sphere-plane --detail 2 -o scene.ply
+opts=(--max-level 2 --bounces 8 -q --heartbeat-timeout 20)
+"$pprt" bake scene.ply --progressive --level 2 --bounces 8 -o ref.pprt -q
+
+# Same answer as the single-node bake, every mode, every level; a shuffled task order for v2.
+mpi scene.ply "${opts[@]}" --mode v1 -o v1.pprt
+mpi scene.ply "${opts[@]}" --mode v2 -o v2.pprt --shuffle-tasks 17
+mpi scene.ply "${opts[@]}" --mode auto -o auto.pprt > /dev/null
+for m in v1 v2 auto; do
+  same "$m.pprt" ref.pprt
+  for r in 0 1 2; do same "$m.L$r.pprt" "ref.L$r.pprt"; done
+done
+test -s v1.timeline.csv && test -s v1.timeline.png && test -s v1.timeline.levels.csv || fail "no timeline"
+grep -q "^0,2,publish" v1.timeline.csv || fail "timeline lacks the master's publication"
+grep -q ",ir," v1.timeline.csv || fail "V1 timeline lacks worker IR"
+grep -q ",master-ir," v2.timeline.csv || fail "V2 timeline lacks master IR"
+python3 -c "import json; j=json.load(open('auto.report.json')); m=j['levels'][-1]['model']; assert 'after_trace_v1' in m and 'forecast_v2' in m" \
+  || fail "auto report lacks the model"
+
+# auto prints its prediction and what happened.
+mpi scene.ply --max-level 2 --bounces 8 --mode auto -o auto2.pprt > auto.log
+grep -q "model: level 2 after its trace" auto.log || fail "auto printed no prediction"
+grep -q "model: level 2 ran V" auto.log || fail "auto printed no outcome"
+
+# Messages and broadcast blocks far smaller than the data: chunking everywhere, same answer.
+mpi scene.ply "${opts[@]}" --mode v1 -o chunked.pprt --max-message 4096 --block-bytes 16384
+same chunked.pprt ref.pprt
+
+# The broadcast (zlib and raw) and chunked point-to-point round trip.
+timeout 60 mpiexec -n 3 "$cluster" selftest-comm --bytes 2000000 | tee selftest.log
+grep -q "identical on every rank" selftest.log || fail "broadcast round trip"
+
+# Faults: the job ends, non-zero, naming rank 2 and the cause, well within the timeout.
+expect_fault() {  # expect_fault <log> <text...> -- <pprt-cluster args>
+  local log="$1"; shift
+  local want=()
+  while [ "$1" != "--" ]; do want+=("$1"); shift; done
+  shift
+  local t0=$SECONDS
+  if timeout 90 mpiexec -n 3 "$cluster" "$@" > "$log" 2>&1; then fail "succeeded despite a fault: $*"; fi
+  local dt=$((SECONDS - t0))
+  [ "$dt" -lt 60 ] || fail "took ${dt}s to end: $*"
+  for w in "${want[@]}"; do grep -q -- "$w" "$log" || { cat "$log"; fail "message lacks '$w': $*"; }; done
+}
+expect_fault error.log "rank 2" "injected fault: bad task" -- scene.ply "${opts[@]}" --mode v2 -o fault.pprt \
+  --inject-fault rank=2,kind=error,level=2
+expect_fault opencl.log "rank 2" "CL_INVALID_VALUE" -- scene.ply "${opts[@]}" --mode v1 -o opencl.pprt \
+  --inject-fault rank=2,kind=opencl,level=1
+expect_fault hang.log "rank 2" "stopped responding" -- scene.ply --max-level 2 --bounces 8 -q --heartbeat-timeout 3 \
+  --mode v2 -o hang.pprt --inject-fault rank=2,kind=hang,level=1
+# Killed (SIGKILL): mpiexec (hydra) ends the whole job at once and reports the bad termination
+# itself; bounded and non-zero. (A rank that hangs instead is named by the master's watchdog, above.)
+expect_fault kill.log "BAD TERMINATION" -- scene.ply --max-level 2 --bounces 8 -q --mode v2 -o kill.pprt \
+  --inject-fault rank=2,kind=kill,level=1
+# The failed bad-task run left levels 0 and 1, intact; --resume finishes it with the same answer.
+test -s fault.L0.pprt && test -s fault.L1.pprt || fail "completed levels were not kept"
+test ! -e fault.pprt || fail "a failed run left a final output"
+same fault.L1.pprt ref.L1.pprt
+mpi scene.ply "${opts[@]}" --mode v2 -o fault.pprt --resume
+same fault.pprt ref.pprt
+grep -q '"resumed_from_level": 1' fault.report.json || fail "resume did not start after level 1"
+if ls | grep -q '\.tmp'; then fail "a temporary file was left behind"; fi
+echo "cli_cluster: all checks passed"
