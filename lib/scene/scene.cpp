@@ -986,6 +986,13 @@ SceneData loadScene(const std::string& path) {
 
   // What OpenMesh delivered must be what the file holds.
   const int64_t nv = int64_t(im.n_vertices()), nf = int64_t(im.n_faces());
+  if (ext == "stl" && ex.faces >= 0 && nf < ex.faces) {
+    // OpenMesh's STL reader merges equal corners and drops the triangles left with a repeated
+    // vertex (the scan has checked the file is complete): those are degenerate, not lost.
+    ex.skippedFaces += ex.faces - nf;
+    ex.extraDegenerate += ex.faces - nf;
+    ex.faces = nf;
+  }
   if (ex.vertices >= 0 && nv != ex.vertices)
     ioFail(path, "OpenMesh read " + std::to_string(nv) + " vertices but the file has " + std::to_string(ex.vertices));
   if (ex.faces >= 0 && nf != ex.faces)

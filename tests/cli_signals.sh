@@ -1,0 +1,119 @@
+#!/usr/bin/env bash
+# Issue 8: outputs are written to a temporary name and renamed, so a killed bake never leaves a torn
+# .pprt or PLY under the final name; SIGINT/SIGTERM cancel cleanly (exit 130, no output).
+#  1. SIGKILL while the transport is being written (polling for T.pprt.tmp.*): T.pprt is absent
+#     (or, if the rename won the race, complete).
+#  2. SIGKILL at several delays through a bake with a radiance PLY: whatever exists under a final
+#     name is a complete file (`pprt relight` reads the .pprt, `pprt bake` reads the PLY back).
+#  3. SIGKILL of a progressive bake: every per-level file left is complete.
+#  4. SIGINT and SIGTERM during the trace: exit status 130, no output, no temporary.
+set -uo pipefail
+pprt="$PPRT_BIN/pprt"
+data="${PPRT_DATA_DIR:?PPRT_DATA_DIR must point at the shared data}"
+mesh="$data/meshes/bun_zipper_res2.ply"
+[ -x "$pprt" ] || { echo "FAIL: no pprt binary at $pprt"; exit 1; }
+[ -f "$mesh" ] || { echo "FAIL: missing $mesh"; exit 1; }
+work=$(mktemp -d)
+pids=()
+cleanup() {
+  for p in "${pids[@]}"; do kill -KILL "$p" 2> /dev/null || true; done
+  rm -rf "$work"
+}
+trap cleanup EXIT
+cd "$work"
+
+failures=0
+fail() { echo "FAIL: $*"; failures=$((failures + 1)); }
+
+valid_pprt() { timeout 60 "$pprt" relight "$1" --env constant:1,1,1 -o check.ply -q > check.log 2>&1; local rc=$?; rm -f check.ply; return $rc; }
+valid_ply() { timeout 60 "$pprt" bake "$1" --level 0 --bounces 0 -o check.pprt -q > check.log 2>&1; local rc=$?; rm -f check.pprt; return $rc; }
+
+# Checks every final-name output in the folder, then empties it.
+check_outputs() {  # check_outputs <what>
+  local f
+  for f in *.pprt; do
+    [ -e "$f" ] || continue
+    valid_pprt "$f" || { fail "$1: torn $f ($(cat check.log))"; }
+  done
+  for f in *.ply; do
+    [ -e "$f" ] || continue
+    valid_ply "$f" || { fail "$1: torn $f ($(cat check.log))"; }
+  done
+  rm -rf -- ./* 2> /dev/null || true
+}
+
+# 1. Killed while writing the transport.
+"$pprt" bake "$mesh" --level 4 --bounces 2 -o T.pprt -q &
+pid=$!
+pids+=("$pid")
+caught=0
+for _ in $(seq 1 12000); do  # up to ~2 minutes
+  if compgen -G "T.pprt.tmp.*" > /dev/null; then
+    kill -KILL "$pid"
+    caught=1
+    break
+  fi
+  kill -0 "$pid" 2> /dev/null || break
+  sleep 0.01
+done
+wait "$pid" 2> /dev/null
+if [ $caught -eq 1 ]; then
+  echo "cli_signals: killed while T.pprt.tmp.* was being written"
+  if [ -e T.pprt ]; then
+    valid_pprt T.pprt || fail "SIGKILL during the write left a torn T.pprt"
+  fi
+else
+  # The write was too quick to see: the finished file must be complete.
+  [ -e T.pprt ] || fail "the bake neither wrote T.pprt nor was seen writing it"
+fi
+check_outputs "kill during write"
+
+# 2. Killed at several points of a bake that also writes a radiance PLY.
+for delay in 0.3 1 2 3 4 5 6 8; do
+  "$pprt" bake "$mesh" --level 4 --bounces 2 -o T.pprt --env sky --radiance-out R.ply -q &
+  pid=$!
+  pids+=("$pid")
+  sleep "$delay"
+  kill -KILL "$pid" 2> /dev/null
+  wait "$pid" 2> /dev/null
+  check_outputs "SIGKILL after ${delay}s"
+done
+
+# 3. A progressive bake killed part-way: the per-level files present are complete.
+"$pprt" bake "$mesh" --progressive --level 4 --bounces 2 -o P.pprt -q &
+pid=$!
+pids+=("$pid")
+for _ in $(seq 1 12000); do
+  if [ -e P.L3.pprt ] || ! kill -0 "$pid" 2> /dev/null; then break; fi
+  sleep 0.01
+done
+kill -KILL "$pid" 2> /dev/null
+wait "$pid" 2> /dev/null
+ls P.L*.pprt > /dev/null 2>&1 || fail "progressive bake published no level before the kill"
+check_outputs "progressive SIGKILL"
+
+# 4. SIGINT / SIGTERM while tracing: a clean cancel.
+for sig in INT TERM; do
+  "$pprt" bake "$mesh" --level 5 --bounces 2 -o T.pprt --env sky --radiance-out R.ply 2> progress.log > /dev/null &
+  pid=$!
+  pids+=("$pid")
+  for _ in $(seq 1 12000); do
+    if grep -q "trace" progress.log 2> /dev/null || ! kill -0 "$pid" 2> /dev/null; then break; fi
+    sleep 0.01
+  done
+  start=$(date +%s)
+  kill -"$sig" "$pid" 2> /dev/null
+  wait "$pid"
+  rc=$?
+  took=$(( $(date +%s) - start ))
+  [ $rc -eq 130 ] || { fail "SIG$sig: exit status $rc, expected 130"; cat progress.log; }
+  [ $took -le 20 ] || fail "SIG$sig: took ${took}s to cancel"
+  grep -q "cancelled" progress.log || fail "SIG$sig: no 'cancelled' message"
+  rm -f progress.log
+  left=$(ls -A)
+  [ -z "$left" ] || fail "SIG$sig left files behind: $left"
+  rm -rf -- ./* 2> /dev/null || true
+done
+
+if [ $failures -ne 0 ]; then echo "cli_signals: $failures failures"; exit 1; fi
+echo "cli_signals: all checks passed"

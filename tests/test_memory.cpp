@@ -1,0 +1,227 @@
+// Issue 8, memory budget: before allocating, a bake estimates its peak memory (transport, I, A, IR
+// buffers) and refuses with PPRT_ERROR_OUT_OF_MEMORY and a message giving the estimate when it is
+// above max_memory (default 80% of physical memory). The estimate must be close to the real peak:
+// each bake runs in a forked child (no device exists in this process before the fork) that measures
+// its RSS before the bake and its peak RSS (VmHWM, reset through /proc/self/clear_refs) after it,
+// and the increase must be within 25% of the report's memory_estimate_bytes.
+#include <catch2/catch.hpp>
+
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <cstdio>
+#include <cstring>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <string>
+
+#include "core/sysinfo.h"
+#include "pprt/pprt.h"
+#include "scene/scene.h"
+#include "support.h"
+#include "transport/bake.h"
+
+#if defined(__SANITIZE_ADDRESS__)
+#define PPRT_TEST_ASAN 1
+#elif defined(__has_feature)
+#if __has_feature(address_sanitizer)
+#define PPRT_TEST_ASAN 1
+#endif
+#endif
+
+namespace {
+
+int64_t statusBytes(const char* key) {
+  std::ifstream f("/proc/self/status");
+  std::string line;
+  const size_t n = std::strlen(key);
+  while (std::getline(f, line))
+    if (line.compare(0, n, key) == 0 && line.size() > n && line[n] == ':') return std::atoll(line.c_str() + n + 1) * 1024;
+  return -1;
+}
+
+bool resetPeak() {
+  FILE* f = std::fopen("/proc/self/clear_refs", "w");
+  if (!f) return false;
+  bool ok = std::fputs("5", f) >= 0;
+  ok = (std::fclose(f) == 0) && ok;
+  return ok;
+}
+
+struct Measured {
+  int64_t ok = 0;          // 1: measured; 0: the child failed; -1: the peak could not be reset
+  int64_t before = 0;      // RSS before the bake
+  int64_t peak = 0;        // peak RSS during the bake
+  int64_t estimate = 0;    // the report's memory_estimate_bytes
+  int64_t reportPeak = 0;  // the report's peak_rss_bytes
+};
+
+// Bakes in a forked child and returns what it measured.
+Measured measureBake(const std::string& mesh, int level, bool progressive, bool rgb) {
+  int fds[2];
+  REQUIRE(pipe(fds) == 0);
+  pid_t pid = fork();
+  REQUIRE(pid >= 0);
+  if (pid == 0) {
+    close(fds[0]);
+    Measured m;
+    PPRTDevice dev = nullptr;
+    PPRTScene scene = nullptr;
+    if (pprtNewDevice("verbose=0", &dev) == PPRT_ERROR_NONE &&
+        pprtNewSceneFromFile(dev, mesh.c_str(), &scene) == PPRT_ERROR_NONE) {
+      if (rgb) pprtSetSceneAlbedo(scene, 0.8f, 0.5f, 0.3f);
+      // Warm-up: kernels built, Embree's and PoCL's threads started, level-0 tables cached.
+      PPRTBake warm = nullptr;
+      PPRTTransport t = nullptr;
+      pprtNewBake(scene, &warm);
+      pprtSetBakeInt(warm, "level", 0);
+      pprtSetBakeInt(warm, "bounces", 1);
+      pprtCommitBake(warm);
+      if (pprtExecuteBake(warm, &t) == PPRT_ERROR_NONE) pprtReleaseTransport(t);
+      pprtReleaseBake(warm);
+      PPRTBake bake = nullptr;
+      pprtNewBake(scene, &bake);
+      pprtSetBakeInt(bake, "level", level);
+      pprtSetBakeInt(bake, "progressive", progressive);
+      pprtCommitBake(bake);
+      m.before = statusBytes("VmRSS");
+      if (!resetPeak()) {
+        m.ok = -1;
+      } else if (pprtExecuteBake(bake, &t) == PPRT_ERROR_NONE) {
+        m.peak = statusBytes("VmHWM");
+        const char* report = nullptr;
+        pprtGetBakeReport(bake, &report);
+        nlohmann::json j = nlohmann::json::parse(report);
+        m.estimate = j["memory_estimate_bytes"].get<int64_t>();
+        m.reportPeak = j["peak_rss_bytes"].get<int64_t>();
+        m.ok = 1;
+        pprtReleaseTransport(t);
+      }
+      pprtReleaseBake(bake);
+      pprtReleaseScene(scene);
+    }
+    if (write(fds[1], &m, sizeof m) != ssize_t(sizeof m)) _exit(2);
+    _exit(0);
+  }
+  close(fds[1]);
+  Measured m;
+  ssize_t got = read(fds[0], &m, sizeof m);
+  close(fds[0]);
+  int status = 0;
+  waitpid(pid, &status, 0);
+  REQUIRE(WIFEXITED(status));
+  REQUIRE(WEXITSTATUS(status) == 0);
+  REQUIRE(got == ssize_t(sizeof m));
+  return m;
+}
+
+}  // namespace
+
+TEST_CASE("the memory estimate is within 25% of the measured peak", "[memory]") {
+#ifdef PPRT_TEST_ASAN
+  WARN("AddressSanitizer build: RSS is dominated by shadow memory and quarantine; not measured");
+  return;
+#endif
+  struct Config {
+    const char* mesh;
+    int level;
+    bool progressive, rgb;
+  } configs[] = {
+      {"meshes/bun_zipper_res2.ply", 4, false, false},  // transport-dominated, grey
+      {"meshes/bun_zipper_res2.ply", 4, false, true},   // RGB: 3 channels of transport and IR chunks
+      {"meshes/bun_zipper_res3.ply", 5, false, false},  // fewer vertices, more cells
+      {"meshes/bun_zipper_res2.ply", 4, true, false},   // progressive 0..4 with overlap
+  };
+  for (const Config& c : configs) {
+    const std::string mesh = pprt_test::dataFile(c.mesh);
+    Measured m = measureBake(mesh, c.level, c.progressive, c.rgb);
+    if (m.ok == -1) {
+      WARN("cannot reset the peak RSS (/proc/self/clear_refs): not measured");
+      return;
+    }
+    REQUIRE(m.ok == 1);
+    const double used = double(m.peak - m.before);
+    INFO(c.mesh << " level " << c.level << (c.progressive ? " progressive" : "") << (c.rgb ? " rgb" : "")
+                << ": estimate " << m.estimate / 1048576.0 << " MiB, measured peak increase " << used / 1048576.0
+                << " MiB (RSS before " << m.before / 1048576.0 << " MiB)");
+    CHECK(m.reportPeak >= m.peak - (4 << 20));  // the report's peak is the process's
+    CHECK(used > 0);
+    CHECK(double(m.estimate) >= 0.75 * used);
+    CHECK(double(m.estimate) <= 1.25 * used);
+  }
+}
+
+TEST_CASE("a bake above max_memory is refused up front with the estimate", "[memory]") {
+  pprt::SceneData s = pprt::loadScene(pprt_test::dataFile("meshes/bun_zipper_res2.ply"));
+  pprt::BakeOptions o;
+  o.level = 4;
+  const int64_t estimate = pprt::estimateBakeBytes(s, o);
+  REQUIRE(estimate > (16 << 20));
+
+  PPRTDevice dev = nullptr;
+  REQUIRE(pprtNewDevice("verbose=0", &dev) == PPRT_ERROR_NONE);
+  PPRTScene scene = nullptr;
+  REQUIRE(pprtNewSceneFromFile(dev, pprt_test::dataFile("meshes/bun_zipper_res2.ply").c_str(), &scene) ==
+          PPRT_ERROR_NONE);
+  PPRTBake bake = nullptr;
+  REQUIRE(pprtNewBake(scene, &bake) == PPRT_ERROR_NONE);
+  REQUIRE(pprtSetBakeInt(bake, "level", 4) == PPRT_ERROR_NONE);
+  REQUIRE(pprtSetBakeFloat(bake, "max_memory", double(estimate) / 2) == PPRT_ERROR_NONE);
+  REQUIRE(pprtCommitBake(bake) == PPRT_ERROR_NONE);
+  PPRTTransport t = nullptr;
+  auto start = std::chrono::steady_clock::now();
+  CHECK(pprtExecuteBake(bake, &t) == PPRT_ERROR_OUT_OF_MEMORY);
+  double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  CHECK(t == nullptr);
+  CHECK(seconds < 5);  // refused before tracing
+  const std::string msg = pprtGetLastErrorMessage(dev);
+  INFO(msg);
+  CHECK(msg.find(std::to_string(estimate >> 20) + " MiB") != std::string::npos);
+  CHECK(msg.find("max_memory") != std::string::npos);
+
+  // Just enough: the same bake goes through.
+  REQUIRE(pprtSetBakeInt(bake, "level", 1) == PPRT_ERROR_NONE);
+  REQUIRE(pprtSetBakeFloat(bake, "max_memory", double(estimate)) == PPRT_ERROR_NONE);
+  REQUIRE(pprtCommitBake(bake) == PPRT_ERROR_NONE);
+  CHECK(pprtExecuteBake(bake, &t) == PPRT_ERROR_NONE);
+  if (t) pprtReleaseTransport(t);
+  pprtReleaseBake(bake);
+  pprtReleaseScene(scene);
+  pprtReleaseDevice(dev);
+}
+
+TEST_CASE("the default budget is 80% of physical memory", "[memory]") {
+  // The full bunny in RGB at level 7: 3 x 35,947 x 98,304 floats = 42 GB of transport alone.
+  pprt::SceneData s = pprt::loadScene(pprt_test::dataFile("meshes/bun_zipper.ply"));
+  s.albedo.assign(s.albedo.size(), 0.5f);
+  for (size_t v = 0; v < s.vertexCount(); ++v) s.albedo[3 * v] = 0.8f;
+  pprt::BakeOptions o;
+  o.level = 7;
+  const int64_t estimate = pprt::estimateBakeBytes(s, o);
+  CHECK(estimate > int64_t(3) * 35947 * 98304 * 4);
+  if (double(estimate) <= 0.8 * double(pprt::physicalMemoryBytes())) {
+    WARN("this machine has more than " << estimate / 0.8 / 1e9 << " GB of memory: not checked");
+    return;
+  }
+  PPRTDevice dev = nullptr;
+  REQUIRE(pprtNewDevice("verbose=0", &dev) == PPRT_ERROR_NONE);
+  PPRTScene scene = nullptr;
+  REQUIRE(pprtNewSceneFromFile(dev, pprt_test::dataFile("meshes/bun_zipper.ply").c_str(), &scene) == PPRT_ERROR_NONE);
+  REQUIRE(pprtSetSceneAlbedo(scene, 0.8f, 0.5f, 0.5f) == PPRT_ERROR_NONE);
+  PPRTBake bake = nullptr;
+  REQUIRE(pprtNewBake(scene, &bake) == PPRT_ERROR_NONE);
+  REQUIRE(pprtSetBakeInt(bake, "level", 7) == PPRT_ERROR_NONE);
+  REQUIRE(pprtCommitBake(bake) == PPRT_ERROR_NONE);
+  const int64_t rssBefore = pprt::currentRssBytes();
+  PPRTTransport t = nullptr;
+  CHECK(pprtExecuteBake(bake, &t) == PPRT_ERROR_OUT_OF_MEMORY);
+  CHECK(t == nullptr);
+  CHECK(pprt::peakRssBytes() - rssBefore < (int64_t(512) << 20));  // refused, not attempted
+  const std::string msg = pprtGetLastErrorMessage(dev);
+  INFO(msg);
+  CHECK(msg.find(std::to_string(estimate >> 20) + " MiB") != std::string::npos);
+  pprtReleaseBake(bake);
+  pprtReleaseScene(scene);
+  pprtReleaseDevice(dev);
+}
