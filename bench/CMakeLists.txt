@@ -15,3 +15,9 @@ target_compile_options(pprt-bench-progressive PRIVATE ${PPRT_WARNINGS})
 add_executable(pprt-time-vs-error time_vs_error.cpp)
 target_link_libraries(pprt-time-vs-error PRIVATE pprt_core)
 target_compile_options(pprt-time-vs-error PRIVATE ${PPRT_WARNINGS})
+# pprt-cluster (issue 5): MPI runs on this machine, the model's error, broadcasts, P = 1..4, the paper's
+# cluster predicted; writes docs/cluster_bench.md. Long: a target to run by hand, not a test.
+if(TARGET pprt-cluster)
+  add_custom_target(cluster-bench COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/cluster_bench.sh ${CMAKE_BINARY_DIR}
+    DEPENDS pprt-cluster USES_TERMINAL)
+endif()

@@ -70,8 +70,11 @@ expect_fault hang.log "rank 2" "stopped responding" -- scene.ply --max-level 2 -
   --mode v2 -o hang.pprt --inject-fault rank=2,kind=hang,level=1
 # Killed (SIGKILL): mpiexec (hydra) ends the whole job at once and reports the bad termination
 # itself; bounded and non-zero. (A rank that hangs instead is named by the master's watchdog, above.)
-expect_fault kill.log "BAD TERMINATION" -- scene.ply --max-level 2 --bounces 8 -q --mode v2 -o kill.pprt \
+# (In its own folder: the master is killed mid-flight, possibly in the middle of writing a level.)
+mkdir kill && cd kill
+expect_fault kill.log "BAD TERMINATION" -- ../scene.ply --max-level 2 --bounces 8 -q --mode v2 -o kill.pprt \
   --inject-fault rank=2,kind=kill,level=1
+cd ..
 # The failed bad-task run left levels 0 and 1, intact; --resume finishes it with the same answer.
 test -s fault.L0.pprt && test -s fault.L1.pprt || fail "completed levels were not kept"
 test ! -e fault.pprt || fail "a failed run left a final output"

@@ -219,8 +219,8 @@ TEST_CASE("V1: DS rows of ranges and bounce-major IR over row ranges equal runBa
       LevelReport rep;
       std::vector<double> active;
       bounceMajorIr(vis.A, ch, uint32_t(nv), cells, o, T, rep, active,
-                    [&](int, const std::vector<float>& prev, const std::vector<uint32_t>& widths, std::vector<float>& energy,
-                        std::vector<float>& next) {
+                    [&](int, const std::vector<uint32_t>&, const std::vector<float>& prev,
+                        const std::vector<uint32_t>& widths, std::vector<float>& energy, std::vector<float>& next) {
                       const size_t na = widths.size();
                       for (const Range& r : randomRanges(rows, 4, widths.size() * 7 + 1)) {
                         std::vector<float> e, v;

@@ -212,13 +212,13 @@ int runSingleNode(Context& c) {
     f.report = nlohmann::json{{"cluster_fingerprint", std::to_string(c.fingerprint)}, {"mode", "single"}}.dump();
     writeTransportFile(levelPath(c.opt.output, rep.level), f);
     if (rep.level == c.opt.maxLevel) writeTransportFile(c.opt.output, f);
-    const double now = c.now();
-    const double pub = start + rep.publishedMs;
+    const double now = start + rep.publishedMs;  // ready, as the cluster's times (the file follows)
+    const double pub = now;
     c.interval(rep.level, "trace", 0, pub - rep.irMs - rep.dsMs - rep.traceMs, pub - rep.irMs - rep.dsMs);
     c.interval(rep.level, "master-ir", 0, pub - rep.irMs - rep.dsMs, pub);
     pubs.push_back({rep.level, int(rep.cells), "single", now});
     if (!c.opt.quiet)
-      std::printf("level %d (%lld cells) published at %.1f ms [single node]\n", rep.level, (long long)rep.cells, now);
+      std::printf("level %d (%lld cells) ready at %.1f ms [single node]\n", rep.level, (long long)rep.cells, now);
     return true;
   };
   BakeResult res = runBake(dev, c.scene, c.bake, cb);

@@ -7,6 +7,7 @@
 #include <chrono>
 #include <cstdio>
 #include <deque>
+#include <fstream>
 #include <future>
 #include <nlohmann/json.hpp>
 #include <thread>
@@ -33,7 +34,7 @@ struct PassStat {
   int level = 0, bounce = 0, tasks = 0;
   double startMs = 0, endMs = 0, computeMs = 0;
   BcastStats bcast;
-  double decompressMs = 0;
+  double decompressMs = 0, decompressRaw = 0;
 };
 
 struct LevelRun {
@@ -41,7 +42,7 @@ struct LevelRun {
   std::string mode;
   LevelReport rep;
   LevelShape shape;
-  double startMs = 0, traceEndMs = 0, publishedMs = 0, masterMs = 0;
+  double startMs = 0, traceEndMs = 0, readyMs = 0, publishedMs = 0, masterMs = 0;  // published = file written
   std::vector<PassStat> passes;
   bool predicted = false, decided = false;
   LevelShape forecastShape;
@@ -53,8 +54,7 @@ struct LevelRun {
 
 // Work and time totals the model's costs come from.
 struct Meter {
-  double traceMs = 0, rays = 0, dsMs = 0, dsCells = 0, nzMs = 0, nzOps = 0, overheadMs = 0, tasks = 0;
-  double publishMs = 0, publishBytes = 0;
+  double overheadMs = 0, tasks = 0;  // task round trips beyond the worker's compute
 };
 
 class Master {
@@ -118,10 +118,13 @@ private:
   [[noreturn]] void fatal(const std::string& msg) {
     std::fflush(stdout);
     std::fprintf(stderr, "pprt-cluster: error: %s\n", msg.c_str());
+    std::fflush(stderr);
+    // A level being written completes (atomically) before the job ends, if it does so soon.
+    if (writer_.valid()) writer_.wait_for(std::chrono::seconds(30));
     int done = -1;
     {
       std::lock_guard<std::mutex> g(pubLock_);
-      for (const Publication& p : pubs_) done = std::max(done, p.level);
+      done = writtenLevel_;
     }
     if (done >= 0)
       std::fprintf(stderr, "pprt-cluster: levels 0..%d are complete in %s; rerun with --resume to continue\n", done,
@@ -320,10 +323,13 @@ private:
       meter_.tasks += 1;
       stat.computeMs += h.x + h.y;
       stat.decompressMs += h.w;
+      stat.decompressRaw += h.w > 0 ? double(pendingBcastRaw_) : 0.0;  // each worker decompressed all of it
       ++stat.tasks;
       ++done;
     }
     stat.endMs = c_.now();
+    if (stat.decompressMs > 0) compressSamples_.push_back({stat.decompressRaw, 0, stat.decompressMs});
+    pendingBcastRaw_ = 0;
   }
 
   // Every worker must be waiting. what: kBcastA / kBcastT / kBcastCalib.
@@ -342,6 +348,7 @@ private:
       link_.send(w, kTagDown, h, ctrl);
       info_[size_t(w)].doing = "receiving a broadcast";
     }
+    if (compress && what != kBcastCalib) pendingBcastRaw_ += data.size();
     BcastStats st;
     try {
       st = broadcastBlocks(c_.bcast, 0, data, data.size(), compress, c_.opt.blockBytes, [&] { pump(); });
@@ -384,6 +391,33 @@ private:
     costs_.compress = c_.opt.compress;
   }
 
+  // PoCL compiles each kernel's work-group function on its first launch (~0.1 s each): done once here
+  // through shadeVisibility on a 64-vertex piece of the scene, so level 0 is not charged for it.
+  void warmUpKernels() {
+    const size_t n = std::min<size_t>(64, nv_);
+    SceneData sub;
+    sub.positions.assign(c_.scene->positions.begin(), c_.scene->positions.begin() + long(3 * n));
+    sub.normals.assign(c_.scene->normals.begin(), c_.scene->normals.begin() + long(3 * n));
+    sub.albedo.assign(c_.scene->albedo.begin(), c_.scene->albedo.begin() + long(3 * n));
+    Visibility v;
+    v.level = 0;
+    v.cells = cellCount(0);
+    v.wordsPerRow = 1;
+    v.occludedMask.assign(n, 0u);
+    v.straddleStart.assign(n + 1, 0);
+    v.rowStart.assign(n + 1, 0);
+    for (size_t i = 0; i < n; ++i) {
+      v.A.rowVertex.push_back(uint32_t(i));
+      v.A.cols.push_back(uint32_t((i + 1) % n));
+      v.A.vals.push_back(0.1f);
+      v.A.rowPtr.push_back(uint32_t(i + 1));
+    }
+    BakeOptions o = c_.bake;
+    o.bounces = 1;
+    LevelReport rep;
+    shadeVisibility(dev_, sub, v, o, c_.channels, rep, {});
+  }
+
   // Fallback costs for the model before any level measured them: the DS kernels over every vertex
   // at level 2, and pprt_ir over a synthetic operator on this scene's vertices (60 random columns
   // per row, so the chunk gathers miss the cache as a real A's do, or somewhat more).
@@ -397,6 +431,7 @@ private:
     p.entryCount.assign(nv_, 0);
     p.straddleCount.assign(nv_, 0);
     p.mask.assign(nv_ * p.wordsPerRow, 0u);
+    warmUpKernels();
     directRows(dev_, *c_.scene, p, level, c_.channels, c_.bake);  // first call compiles for this size
     Timer t;
     directRows(dev_, *c_.scene, p, level, c_.channels, c_.bake);
@@ -513,14 +548,39 @@ private:
     s.activePerBounce.assign(size_t(b), s.chunks);
   }
 
-  Costs currentCosts() const {
+  Costs currentCosts() {
+    std::lock_guard<std::mutex> g(fitLock_);
     Costs k = costs_;
-    k.rayMs = meter_.rays > 0 ? meter_.traceMs / meter_.rays : 0;
-    k.dsMs = meter_.dsCells > 0 ? meter_.dsMs / meter_.dsCells : calDsMs_;
-    k.nzMs = meter_.nzOps > 0 ? meter_.nzMs / meter_.nzOps : calNzMs_;
+    double a = 0, b = 0;
+    fitTrace_.solve(&a, &b);
+    k.cellMs = a;
+    k.rayMs = b;
     k.taskMs = meter_.tasks > 0 ? meter_.overheadMs / meter_.tasks : 0;
-    k.publishBytesPerMs = meter_.publishMs > 0 ? meter_.publishBytes / meter_.publishMs : 0;
+    fitDs_.solve(&a, &b);
+    k.dsFixedMs = a;
+    k.dsMs = fitDs_.size() ? b : calDsMs_;
+    fitIrMaster_.solve(&a, &b);
+    k.chunkBounceMs = a;
+    k.nzMs = fitIrMaster_.size() ? b : calNzMs_;
+    fitIrWorker_.solve(&a, &b);
+    k.chunkBounceMsWorker = a;
+    k.nzMsWorker = b;
+    fitPublish_.solve(&a, &b);
+    k.publishFixedMs = a;
+    k.publishBytesPerMs = b > 0 ? 1 / b : 0;
+    double bytes = 0, cms = 0, dbytes = 0, dms = 0;
+    for (auto& x : compressSamples_) {
+      if (x[1] > 0) bytes += x[0], cms += x[1];
+      if (x[2] > 0) dbytes += x[0], dms += x[2];
+    }
+    if (cms > 0) k.compressBytesPerMs = bytes / cms;
+    if (dms > 0) k.decompressBytesPerMs = dbytes / dms;
     return k;
+  }
+
+  // The share of its threads' time a rank gets while every rank on the node computes.
+  double contention() const {
+    return std::min(1.0, double(hardwareThreads()) / double(std::max(1, c_.localRanks * c_.threads)));
   }
 
   Setup setup() const {
@@ -528,11 +588,14 @@ private:
     s.workers = W_;
     s.masterSpeed = 1;  // every rank has the same thread budget here
     s.blockBytes = double(c_.opt.blockBytes);
+    s.pipelined = c_.localRanks * c_.threads <= hardwareThreads();
     return s;
   }
 
-  // zlib ratios and speeds on this run's data when no V1 broadcast measured them: A and the
-  // transport of the previous level, and a bounce chunk (T on A's rows, zeros elsewhere).
+  // zlib ratios and speeds on this run's data where no V1 broadcast measured them: A, a DS
+  // transport (host formula from I's mask, as T0 is before bounce 1) and a bounce chunk (the last
+  // published transport on A's rows, zeros elsewhere, as T_b is). No device: the master's device
+  // may be busy with the previous level's IR.
   void sampleCompression(const Visibility& vis, const std::vector<float>& T) {
     if (haveBcastA_ && haveBcastT0_ && haveBcastTb_) return;
     const uint32_t cells = T.empty() ? 0 : uint32_t(T.size() / (size_t(c_.channels) * nv_));
@@ -549,11 +612,29 @@ private:
       *ratio = double(n) / double(std::max<size_t>(1, b.payload.size()));
       compressSamples_.push_back({double(n), cms, dms});
     };
-    ByteWriter a;
-    a.putVec(vis.A.cols);
-    a.putVec(vis.A.vals);
-    if (!haveBcastA_) measure(a.bytes().data(), a.bytes().size(), &costs_.ratioA);
-    if (!haveBcastT0_) measure(reinterpret_cast<const uint8_t*>(T.data()), T.size() * 4, &costs_.ratioT0);
+    if (!haveBcastA_) {
+      ByteWriter a;
+      a.putVec(vis.A.rowVertex);
+      a.putVec(vis.A.rowPtr);
+      a.putVec(vis.A.cols);
+      a.putVec(vis.A.vals);
+      measure(a.bytes().data(), a.bytes().size(), &costs_.ratioA);
+    }
+    if (!haveBcastT0_) {
+      const CellLevel& cl = cellLevel(vis.level);
+      const size_t want = c_.opt.blockBytes * 2 / 4, vs = std::min(nv_, std::max<size_t>(1, want / size_t(vis.cells)));
+      std::vector<float> t0(vs * size_t(vis.cells), 0.0f);
+      for (size_t v = 0; v < vs; ++v) {
+        const float* n = &c_.scene->normals[3 * v];
+        const float rho = c_.scene->albedo[3 * v];
+        for (int64_t j = 0; j < vis.cells; ++j) {
+          if ((vis.occludedMask[v * vis.wordsPerRow + size_t(j >> 5)] >> (j & 31)) & 1u) continue;
+          double f = n[0] * cl.vectorIrradiance[3 * j] + n[1] * cl.vectorIrradiance[3 * j + 1] + n[2] * cl.vectorIrradiance[3 * j + 2];
+          t0[v * size_t(vis.cells) + size_t(j)] = f > 0 ? float(rho * f / kPi) : 0.0f;
+        }
+      }
+      measure(reinterpret_cast<const uint8_t*>(t0.data()), t0.size() * 4, &costs_.ratioT0);
+    }
     if (!haveBcastTb_ && cells >= 1 && T.size() == size_t(c_.channels) * nv_ * cells) {
       std::vector<float> chunk(size_t(c_.channels) * nv_ * kIrWidth, 0.0f);
       for (uint32_t ch = 0; ch < c_.channels; ++ch)
@@ -562,10 +643,6 @@ private:
             chunk[(size_t(ch) * nv_ + v) * kIrWidth + k] = T[(size_t(ch) * nv_ + v) * cells + k];
       measure(reinterpret_cast<const uint8_t*>(chunk.data()), chunk.size() * 4, &costs_.ratioTb);
     }
-    double bytes = 0, cms = 0, dms = 0;
-    for (auto& s : compressSamples_) bytes += s[0], cms += s[1], dms += s[2];
-    if (cms > 0) costs_.compressBytesPerMs = bytes / cms;
-    if (dms > 0) costs_.decompressBytesPerMs = bytes / dms;
   }
 
   // Bounces per chunk for a level whose IR has not run (or ran where chunks are not observable):
@@ -704,8 +781,10 @@ private:
             VisPart part = readPart(rd);
             if (part.begin != plan[i].begin || part.end != plan[i].end) fail(PPRT_ERROR_INVALID_ARGUMENT, "wrong range");
             visBytes += double(p.size());
-            meter_.traceMs += h.x;
-            meter_.rays += h.z;
+            {
+              std::lock_guard<std::mutex> g(fitLock_);
+              fitTrace_.add(double(part.end - part.begin) * double(cellCount(r)), h.z, h.x);
+            }
             parts.push_back(std::move(part));
           },
           "tracing");
@@ -744,23 +823,25 @@ private:
             L.rep = rep;
             L.masterMs = c_.now() - s;
             estimateBounces(L.shape, rep);
-            meter_.dsMs += rep.dsMs;
-            meter_.dsCells += double(nv_) * double(vis->cells);
-            if (!rep.irSkipped && L.shape.chunkBounces > 0) {
-              meter_.nzMs += rep.irMs;
-              meter_.nzOps += L.shape.nnz * c_.channels * L.shape.chunkBounces;
-            }
+            // Before the last level the workers trace the next level meanwhile; where ranks share
+            // cores that slows this job down: the fit keeps the time it would take alone.
+            const double share = r < c_.opt.maxLevel ? contention() : 1.0;
+            std::lock_guard<std::mutex> f(fitLock_);
+            fitDs_.add(1, double(nv_) * double(vis->cells), rep.dsMs * share);
+            if (!rep.irSkipped && L.shape.chunkBounces > 0)
+              fitIrMaster_.add(L.shape.chunkBounces, L.shape.nnz * c_.channels * L.shape.chunkBounces, rep.irMs * share);
           }
-          publish(idx, host, t.get());
+          publish(idx, std::move(host), t);
         });
       } else {
         std::vector<float> T0 = dsPass(idx, *vis);
         std::vector<float> T = v1Ir(idx, *vis, std::move(T0));
-        runPumping([&] { publish(idx, T, nullptr); });
+        publish(idx, std::move(T), nullptr);
       }
       parent = vis;
     }
     waitJob();
+    waitWriter();
     afterRun();
   }
 
@@ -809,8 +890,10 @@ private:
           for (uint32_t ch = 0; ch < c_.channels; ++ch)
             std::copy(rows.begin() + long(size_t(ch) * n * cells), rows.begin() + long(size_t(ch + 1) * n * cells),
                       T0.begin() + long((size_t(ch) * nv_ + plan[i].begin) * cells));
-          meter_.dsMs += h.y;
-          meter_.dsCells += double(n) * cells;
+          {
+            std::lock_guard<std::mutex> g(fitLock_);
+            fitDs_.add(1, double(n) * cells, h.y);
+          }
           dsMs += h.y;
         },
         "computing DS rows");
@@ -861,13 +944,18 @@ private:
     const size_t rows = A.rows();
     PartitionRule rule{c_.opt.taskFactor, std::max<uint64_t>(c_.opt.taskMin, 256), 1};
     const std::vector<Range> plan = planTasks(rows, W_, rule);
-    auto oneBounce = [&](int b, const std::vector<float>& prev, const std::vector<uint32_t>& widths,
-                         std::vector<float>& energy, std::vector<float>& next) {
-      // T_{b-1} of the running chunks to every worker.
+    auto oneBounce = [&](int b, const std::vector<uint32_t>& activeIds, const std::vector<float>& prev,
+                         const std::vector<uint32_t>& widths, std::vector<float>& energy, std::vector<float>& next) {
+      // T_{b-1} of the running chunks to every worker, only the columns that carry data: a chunk
+      // narrower than 64 cells is zero past its width (levels 0, 1), except runBake's stale columns
+      // of a partial chunk after a full one (firstBounceChunk), which are sent.
+      std::vector<uint32_t> packed;
+      for (size_t c = 0; c < widths.size(); ++c)
+        packed.push_back(widths[c] == uint32_t(kIrWidth) || activeIds[c] == 0 ? widths[c] : uint32_t(kIrWidth));
       ByteWriter cw;
       cw.putVec(widths);
-      Bytes data(prev.size() * sizeof(float));
-      std::memcpy(data.data(), prev.data(), data.size());
+      cw.putVec(packed);
+      Bytes data = packChunks(prev, packed, size_t(ch) * nv_);
       PassStat bs;
       bs.name = "bcast T" + std::to_string(b - 1);
       bs.level = level;
@@ -911,8 +999,10 @@ private:
                               vals.data() + ((c * ch + cc) * n + k) * kIrWidth, kIrWidth * sizeof(float));
                 }
               }
-            meter_.nzMs += h.x;
-            meter_.nzOps += double(A.rowPtr[plan[i].end] - A.rowPtr[plan[i].begin]) * ch * double(na);
+            {
+              std::lock_guard<std::mutex> g(fitLock_);
+              fitIrWorker_.add(double(na), double(A.rowPtr[plan[i].end] - A.rowPtr[plan[i].begin]) * ch * double(na), h.x);
+            }
           },
           "IR rows");
       run.passes.push_back(ip);
@@ -935,13 +1025,34 @@ private:
   }
 
   // ---- publication ---------------------------------------------------------------------------
-  void publish(size_t idx, const std::vector<float>& T, Transport* onDevice) {
-    const double s = c_.now();
+  // The level's transport is complete on the master (the paper's publication instant, Table 2):
+  // record it, then write it in a writer thread (level order), so disk time never holds the master's
+  // next IR back. The file is written atomically; the last level's is copied to the output name.
+  void publish(size_t idx, std::vector<float> T, std::shared_ptr<Transport> onDevice) {
+    const double ready = c_.now();
     LevelRun snapshot;
     {
       std::lock_guard<std::mutex> g(pubLock_);
-      snapshot = levelRuns_[idx];
+      LevelRun& L = levelRuns_[idx];
+      L.readyMs = ready;
+      L.rep.publishedMs = ready;
+      pubs_.push_back({L.level, int(cellCount(L.level)), L.mode, ready});
+      lastT_ = T;
+      snapshot = L;
     }
+    const int r = snapshot.level;
+    log("level %d (%d cells) ready at %.1f ms [%s]: %lld rays traced, %lld reused, %d bounces -> %s\n", r,
+        int(cellCount(r)), ready, snapshot.mode.c_str(), (long long)snapshot.rep.raysTraced,
+        (long long)snapshot.rep.raysReused, snapshot.rep.bouncesRun, levelPath(c_.opt.output, r).c_str());
+    std::shared_future<void> before = writer_;
+    writer_ = std::async(std::launch::async, [this, idx, snapshot, T = std::move(T), onDevice, before]() {
+                if (before.valid()) before.get();
+                writeLevel(idx, snapshot, T, onDevice.get());
+              }).share();
+  }
+
+  void writeLevel(size_t idx, const LevelRun& snapshot, const std::vector<float>& T, Transport* onDevice) {
+    const double s = c_.now();
     const int r = snapshot.level;
     TransportFile f;
     f.vertexCount = uint32_t(nv_);
@@ -956,10 +1067,20 @@ private:
     json j = levelJson(snapshot);
     j["cluster_fingerprint"] = fingerprintText();
     f.report = j.dump(2);
-    writeTransportFile(levelPath(c_.opt.output, r), f);
-    if (r == c_.opt.maxLevel) writeTransportFile(c_.opt.output, f);
-    const double published = c_.now();
-    c_.interval(r, "publish", 0, s, published);
+    const std::string path = levelPath(c_.opt.output, r);
+    writeTransportFile(path, f);
+    if (r == c_.opt.maxLevel) {
+      // The output is the last level's file: copied, not compressed a second time.
+      writeAtomically(c_.opt.output, [&](const std::string& tmp) {
+        std::ifstream in(path, std::ios::binary);
+        std::ofstream out(tmp, std::ios::binary);
+        out << in.rdbuf();
+        out.flush();
+        if (!in || !out) fail(PPRT_ERROR_IO, "cannot copy " + path + " to " + c_.opt.output);
+      });
+    }
+    const double written = c_.now();
+    c_.interval(r, "publish", 0, s, written);
     if (!envLevels_.empty()) {
       std::unique_ptr<Transport> own;
       if (!onDevice) {
@@ -972,17 +1093,23 @@ private:
     }
     {
       std::lock_guard<std::mutex> g(pubLock_);
-      LevelRun& L = levelRuns_[idx];
-      L.publishedMs = published;
-      L.rep.publishedMs = published;
-      meter_.publishMs += published - s;
-      meter_.publishBytes += double(T.size()) * 4;
-      pubs_.push_back({r, int(cellCount(r)), L.mode, published});
-      lastT_ = T;
+      levelRuns_[idx].publishedMs = written;
+      writtenLevel_ = std::max(writtenLevel_, r);
     }
-    log("level %d (%d cells) published at %.1f ms [%s]: %lld rays traced, %lld reused, %d bounces -> %s\n", r,
-        int(cellCount(r)), published, snapshot.mode.c_str(), (long long)snapshot.rep.raysTraced,
-        (long long)snapshot.rep.raysReused, snapshot.rep.bouncesRun, levelPath(c_.opt.output, r).c_str());
+    {
+      std::lock_guard<std::mutex> g(fitLock_);
+      fitPublish_.add(1, double(T.size()) * 4, written - s);
+    }
+  }
+
+  void waitWriter() {
+    if (!writer_.valid()) return;
+    while (writer_.wait_for(std::chrono::milliseconds(2)) != std::future_status::ready) pump();
+    try {
+      writer_.get();
+    } catch (const std::exception& e) {
+      fatal(std::string("rank 0 (the master) could not write a level: ") + e.what());
+    }
   }
 
   json levelJson(const LevelRun& L) const {
@@ -1003,8 +1130,9 @@ private:
     j["chunk_bounces"] = L.shape.chunkBounces;
     j["start_ms"] = L.startMs;
     j["trace_end_ms"] = L.traceEndMs;
-    j["published_ms"] = L.publishedMs;
-    j["level_ms"] = L.publishedMs - L.startMs;
+    j["ready_ms"] = L.readyMs;
+    j["written_ms"] = L.publishedMs;
+    j["level_ms"] = L.readyMs - L.startMs;
     j["master_ds_ir_ms"] = L.masterMs;
     j["ds_ms"] = r.dsMs;
     j["ir_ms"] = r.irMs;
@@ -1037,9 +1165,9 @@ private:
         m["after_trace_v1"] = L.v1Rest.json();
         m["after_trace_v2"] = L.v2Rest.json();
         m["costs"] = L.costs.json();
-        m["actual_after_trace_ms"] = L.publishedMs - L.decideMs;
+        m["actual_after_trace_ms"] = L.readyMs - L.decideMs;
       }
-      m["actual_total_ms"] = L.publishedMs - L.startMs;
+      m["actual_total_ms"] = L.readyMs - L.startMs;
       j["model"] = m;
     }
     return j;
@@ -1050,15 +1178,15 @@ private:
     const LevelRun& L = levelRuns_.back();
     const bool v1 = L.mode == "V1";
     if (L.predicted) {
-      const double actual = L.publishedMs - L.startMs;
+      const double actual = L.readyMs - L.startMs;
       const Prediction& f = v1 ? L.v1 : L.v2;
-      log("model: level %d ran %s: %.0f ms from its first task to publication; forecast %.0f ms (error %+.0f%%); "
+      log("model: level %d ran %s: %.0f ms from its first task until ready; forecast %.0f ms (error %+.0f%%); "
           "forecast for %s: %.0f ms\n",
           L.level, L.mode.c_str(), actual, f.totalMs, 100 * (f.totalMs - actual) / actual, v1 ? "V2" : "V1",
           v1 ? L.v2.totalMs : L.v1.totalMs);
     }
     if (L.decided) {
-      const double rest = L.publishedMs - L.decideMs;
+      const double rest = L.readyMs - L.decideMs;
       const Prediction& p = v1 ? L.v1Rest : L.v2Rest;
       log("model: level %d after its trace took %.0f ms in %s; predicted %.0f ms (error %+.0f%%); predicted for %s: "
           "%.0f ms\n",
@@ -1156,7 +1284,7 @@ private:
       if (std::fclose(f) != 0) fail(PPRT_ERROR_IO, "cannot write " + reportPath);
     });
     if (!c_.opt.quiet) {
-      std::printf("level  directions  mode  published (ms)\n");
+      std::printf("level  directions  mode  ready (ms)\n");
       for (const Publication& p : pubs) std::printf("%5d  %10d  %4s  %14.1f\n", p.level, p.cells, p.mode.c_str(), p.ms);
       std::printf("timeline: %s.csv, %s.png; levels: %s.levels.csv; report: %s\nwrote %s\n", prefix.c_str(),
                   prefix.c_str(), prefix.c_str(), reportPath.c_str(), c_.opt.output.c_str());
@@ -1178,6 +1306,10 @@ private:
   bool diagnosing_ = false, stopping_ = false;
   std::mutex printLock_, pubLock_;
   std::future<void> job_;
+  std::shared_future<void> writer_;
+  int writtenLevel_ = -1;
+  std::mutex fitLock_;
+  uint64_t pendingBcastRaw_ = 0;
   int jobLevel_ = -1;
   std::deque<LevelRun> levelRuns_;  // deque: the V2 job holds an index while runs are added
   std::vector<Publication> pubs_;
@@ -1186,6 +1318,7 @@ private:
   Costs costs_;
   bool haveBcastA_ = false, haveBcastT0_ = false, haveBcastTb_ = false;
   std::vector<std::array<double, 3>> compressSamples_;
+  Fit fitTrace_, fitDs_, fitIrMaster_, fitIrWorker_, fitPublish_;
 };
 
 }  // namespace

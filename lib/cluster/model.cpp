@@ -5,10 +5,39 @@
 
 namespace pprt::cluster {
 
+void Fit::add(double x1, double x2, double y) {
+  s11_ += x1 * x1, s12_ += x1 * x2, s22_ += x2 * x2, s1y_ += x1 * y, s2y_ += x2 * y, syy_ += y * y;
+  ++n_;
+}
+
+void Fit::solve(double* a, double* b) const {
+  *a = 0, *b = 0;
+  if (n_ == 0) return;
+  const double det = s11_ * s22_ - s12_ * s12_;
+  if (n_ >= 2 && det > 1e-12 * s11_ * s22_) {
+    double ja = (s1y_ * s22_ - s2y_ * s12_) / det, jb = (s2y_ * s11_ - s1y_ * s12_) / det;
+    if (ja >= 0 && jb >= 0) {
+      *a = ja, *b = jb;
+      return;
+    }
+  }
+  // One term: the residual of y ~ b x2 is syy - s2y^2 / s22 (and likewise for x1).
+  double rb = s22_ > 0 ? syy_ - s2y_ * s2y_ / s22_ : 1e300, ra = s11_ > 0 ? syy_ - s1y_ * s1y_ / s11_ : 1e300;
+  if (rb <= ra && s22_ > 0)
+    *b = std::max(0.0, s2y_ / s22_);
+  else if (s11_ > 0)
+    *a = std::max(0.0, s1y_ / s11_);
+}
+
 nlohmann::json Costs::json() const {
   return {{"ray_ms", rayMs},
+          {"cell_ms", cellMs},
           {"ds_ms_per_vertex_cell", dsMs},
+          {"ds_fixed_ms", dsFixedMs},
           {"nz_ms", nzMs},
+          {"chunk_bounce_ms", chunkBounceMs},
+          {"nz_ms_worker", nzMsWorker},
+          {"chunk_bounce_ms_worker", chunkBounceMsWorker},
           {"task_ms", taskMs},
           {"bcast_mb_per_s", bcastBytesPerMs / 1e3},
           {"p2p_mb_per_s", p2pBytesPerMs / 1e3},
@@ -18,6 +47,7 @@ nlohmann::json Costs::json() const {
           {"ratio_T0", ratioT0},
           {"ratio_Tb", ratioTb},
           {"publish_mb_per_s", publishBytesPerMs / 1e3},
+          {"publish_fixed_ms", publishFixedMs},
           {"compress", compress}};
 }
 
@@ -37,6 +67,7 @@ double broadcastMs(double bytes, double ratio, const Costs& c, const Setup& s) {
   const double wire = safeDiv(bytes / r, c.bcastBytesPerMs);
   const double dec = c.compress ? safeDiv(bytes, c.decompressBytesPerMs) : 0.0;
   // Three stages over nb blocks: the slowest stage for all blocks plus one block of the others.
+  if (!s.pipelined) return comp + wire + dec;
   const double nb = std::max(1.0, std::ceil(bytes / s.blockBytes));
   const double slow = std::max({comp, wire, dec});
   return slow + (comp + wire + dec - slow) / nb;
@@ -47,27 +78,30 @@ Prediction predictV1(const LevelShape& L, const Costs& c, const Setup& s, double
   const double W = std::max(1, s.workers);
   const double tasks = 2.0 * W + 8.0;  // planTasks with factor 2: about 2W tasks plus a short tail per pass
   const double passMs = tasks * c.taskMs / W;
-  p.traceMs = L.raysTraced * c.rayMs / W + passMs + safeDiv(L.visBytes, c.p2pBytesPerMs);
+  p.traceMs = (L.raysTraced * c.rayMs + L.vertices * L.cells * c.cellMs) / W + passMs + safeDiv(L.visBytes, c.p2pBytesPerMs);
   p.waitMs = std::max(0.0, previousMasterMs - p.traceMs);
   // DS pass: mask rows out (1 bit per cell), T0 rows back.
-  p.dsMs = L.vertices * L.cells * c.dsMs / W + passMs +
+  p.dsMs = (L.vertices * L.cells * c.dsMs + tasks * c.dsFixedMs) / W + passMs +
            safeDiv(L.vertices * L.cells / 8.0 + L.channels * L.vertices * L.cells * 4.0, c.p2pBytesPerMs);
-  p.irMs = L.nnz * L.channels * L.chunkBounces * c.nzMs / W;
+  const double nz = c.nzMsWorker > 0 ? c.nzMsWorker : c.nzMs;
+  const double cb = c.nzMsWorker > 0 ? c.chunkBounceMsWorker : c.chunkBounceMs;
+  // Each IR task launches every running chunk: tasks x chunk-bounces launches over W workers.
+  p.irMs = (L.nnz * L.channels * L.chunkBounces * nz + tasks * L.chunkBounces * cb) / W;
   double comm = 0;
   if (L.nnz > 0 && !L.activePerBounce.empty()) {
     const double aBytes = 8.0 * L.rowsA + 8.0 * L.nnz;
     comm += broadcastMs(aBytes, c.ratioA, c, s);
     for (size_t b = 0; b < L.activePerBounce.size(); ++b) {
       const double active = L.activePerBounce[b];
-      const double tBytes = L.channels * L.vertices * 64.0 * 4.0 * active;
+      const double tBytes = L.channels * L.vertices * std::min(64.0, L.cells) * 4.0 * active;  // columns sent
       comm += broadcastMs(tBytes, b == 0 ? c.ratioT0 : c.ratioTb, c, s);
       comm += safeDiv(L.channels * L.rowsA * 65.0 * 4.0 * active, c.p2pBytesPerMs);  // rows + energies back
       comm += passMs;
     }
   }
   p.commMs = comm;
-  p.publishMs = safeDiv(L.channels * L.vertices * L.cells * 4.0, c.publishBytesPerMs);
-  p.totalMs = p.traceMs + p.waitMs + p.dsMs + p.irMs + p.commMs + p.publishMs;
+  p.publishMs = c.publishFixedMs + safeDiv(L.channels * L.vertices * L.cells * 4.0, c.publishBytesPerMs);
+  p.totalMs = p.traceMs + p.waitMs + p.dsMs + p.irMs + p.commMs;  // ready on the master; the file follows
   return p;
 }
 
@@ -75,12 +109,15 @@ Prediction predictV2(const LevelShape& L, const Costs& c, const Setup& s, double
   Prediction p;
   const double W = std::max(1, s.workers);
   const double tasks = 2.0 * W + 8.0;
-  p.traceMs = L.raysTraced * c.rayMs / W + tasks * c.taskMs / W + safeDiv(L.visBytes, c.p2pBytesPerMs);
+  p.traceMs = (L.raysTraced * c.rayMs + L.vertices * L.cells * c.cellMs) / W + tasks * c.taskMs / W +
+              safeDiv(L.visBytes, c.p2pBytesPerMs);
   p.waitMs = std::max(0.0, previousMasterMs - p.traceMs);
   const double speed = std::max(1e-6, s.masterSpeed);
-  p.irMs = (L.vertices * L.cells * c.dsMs + L.nnz * L.channels * L.chunkBounces * c.nzMs) / speed;
-  p.publishMs = safeDiv(L.channels * L.vertices * L.cells * 4.0, c.publishBytesPerMs);
-  p.totalMs = p.traceMs + p.waitMs + p.irMs + p.publishMs;
+  p.irMs = (c.dsFixedMs + L.vertices * L.cells * c.dsMs + L.nnz * L.channels * L.chunkBounces * c.nzMs +
+            L.chunkBounces * c.chunkBounceMs) /
+           speed;
+  p.publishMs = c.publishFixedMs + safeDiv(L.channels * L.vertices * L.cells * 4.0, c.publishBytesPerMs);
+  p.totalMs = p.traceMs + p.waitMs + p.irMs;
   return p;
 }
 

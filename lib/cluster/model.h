@@ -24,17 +24,36 @@ struct LevelShape {
   double visBytes = 0;          // bytes of the visibility parts gathered from the workers
 };
 
-// Measured on this run (costs per rank, each rank with its own thread budget).
+// Least squares y ~ a x1 + b x2 with a, b >= 0 (x1 = 1 gives a fixed cost plus a rate). When the
+// joint fit makes one negative, the better of the one-term fits.
+class Fit {
+public:
+  void add(double x1, double x2, double y);
+  void solve(double* a, double* b) const;
+  size_t size() const { return n_; }
+
+private:
+  double s11_ = 0, s12_ = 0, s22_ = 0, s1y_ = 0, s2y_ = 0, syy_ = 0;
+  size_t n_ = 0;
+};
+
+// Measured on this run (costs per rank, each rank with its own thread budget), fitted as a fixed
+// part per call plus a rate, so small early levels do not distort the large last one.
 struct Costs {
-  double rayMs = 0;            // worker: per traced ray (visibility, incl. horizon tests and A rows)
-  double dsMs = 0;             // per vertex x cell of the DS kernels
-  double nzMs = 0;             // per non-zero x channel x chunk-bounce of pprt_ir (64 cells each)
+  double rayMs = 0;            // worker: per traced ray (Embree, hit shading, A's pairs)
+  double cellMs = 0;           // worker: per vertex x cell of a trace task (horizon test, reuse, I's rows)
   double taskMs = 0;           // per task: hand-out latency, setup, result framing
+  double dsMs = 0;             // per vertex x cell of the DS kernels
+  double dsFixedMs = 0;        // per DS call
+  double nzMs = 0;             // master: per non-zero x channel x chunk-bounce of pprt_ir (64 cells each)
+  double chunkBounceMs = 0;    // master: per chunk-bounce (launch, energy read-back)
+  double nzMsWorker = 0, chunkBounceMsWorker = 0;  // the same on a worker (row ranges, rows copied out)
   double bcastBytesPerMs = 0;  // broadcast: wire bytes delivered to every receiver per ms
   double p2pBytesPerMs = 0;    // gather into the master
   double compressBytesPerMs = 0, decompressBytesPerMs = 0;  // zlib level 1, raw bytes per ms
   double ratioA = 1, ratioT0 = 1, ratioTb = 1;              // raw / compressed
-  double publishBytesPerMs = 0;  // writing a level's .pprt (compressed, atomic)
+  double publishBytesPerMs = 0;  // writing a level's .pprt (compressed, atomic): fixed + bytes / rate
+  double publishFixedMs = 0;
   bool compress = true;
   nlohmann::json json() const;
 };
@@ -43,6 +62,9 @@ struct Setup {
   int workers = 1;
   double masterSpeed = 1;  // master's compute speed relative to a worker (thread budgets)
   double blockBytes = 4 << 20;
+  // Broadcast stages (compress, wire, decompress) overlap only when every rank has cores of its
+  // own; with ranks sharing cores (several per node here) they add up.
+  bool pipelined = true;
 };
 
 struct Prediction {
@@ -51,8 +73,8 @@ struct Prediction {
   double dsMs = 0;       // V1: the DS pass on the workers and its rows gathered (V2: in irMs)
   double irMs = 0;       // V1: worker IR compute; V2: master DS + IR
   double commMs = 0;     // V1: broadcasts of A and T_{b-1}, IR results gathered
-  double publishMs = 0;
-  double totalMs = 0;    // from the level's first task to its publication
+  double publishMs = 0;  // writing the level's file, after it is ready (a writer thread; not in totalMs)
+  double totalMs = 0;    // from the level's first task until its transport is ready on the master
   double restMs() const { return totalMs - traceMs - waitMs; }  // after the trace: where V1 and V2 differ
   nlohmann::json json() const;
 };

@@ -261,7 +261,7 @@ void bounceMajorIr(const SparseRows& A, uint32_t ch, uint32_t nv, uint32_t cells
     std::vector<uint32_t> widths;
     for (uint32_t k : active) widths.push_back(std::min<uint32_t>(kIrWidth, cells - k * kIrWidth));
     std::vector<float> energy(active.size() * ch * rows, 0.0f), next(prev.size(), 0.0f);
-    bounce(b, prev, widths, energy, next);
+    bounce(b, active, prev, widths, energy, next);
     activePerBounce.push_back(double(active.size()));
     std::vector<uint32_t> keep;
     std::vector<float> kept;
@@ -290,6 +290,34 @@ void bounceMajorIr(const SparseRows& A, uint32_t ch, uint32_t nv, uint32_t cells
     prev.swap(kept);
   }
   rep.bounceEnergy.resize(size_t(rep.bouncesRun) + 1);
+}
+
+Bytes packChunks(const std::vector<float>& chunks, const std::vector<uint32_t>& columns, size_t rows) {
+  size_t total = 0;
+  for (uint32_t w : columns) total += size_t(w) * rows;
+  Bytes out(total * sizeof(float));
+  float* dst = reinterpret_cast<float*>(out.data());
+  for (size_t c = 0; c < columns.size(); ++c) {
+    const float* src = chunks.data() + c * rows * kIrWidth;
+    for (size_t r = 0; r < rows; ++r, dst += columns[c]) std::memcpy(dst, src + r * kIrWidth, columns[c] * sizeof(float));
+  }
+  return out;
+}
+
+std::vector<float> unpackChunks(const Bytes& packed, const std::vector<uint32_t>& columns, size_t rows) {
+  size_t total = 0;
+  for (uint32_t w : columns) {
+    if (w > uint32_t(kIrWidth)) fail(PPRT_ERROR_INVALID_ARGUMENT, "chunk wider than 64 columns");
+    total += size_t(w) * rows;
+  }
+  if (packed.size() != total * sizeof(float)) fail(PPRT_ERROR_INVALID_ARGUMENT, "packed chunks of the wrong size");
+  std::vector<float> out(columns.size() * rows * kIrWidth, 0.0f);
+  const float* src = reinterpret_cast<const float*>(packed.data());
+  for (size_t c = 0; c < columns.size(); ++c) {
+    float* dst = out.data() + c * rows * kIrWidth;
+    for (size_t r = 0; r < rows; ++r, src += columns[c]) std::memcpy(dst + r * kIrWidth, src, columns[c] * sizeof(float));
+  }
+  return out;
 }
 
 namespace {

@@ -66,8 +66,15 @@ void firstBounceChunk(const std::vector<float>& T, uint32_t channels, uint32_t v
 // (chunk buffers [chunk][channel][vertex][64], zero outside A's rows). The stop decisions use the
 // same per-row energies summed in the same order as runBake, so T (DS in, DS + bounces out) and
 // the report's bounce energies come out identical. activePerBounce: chunks run per bounce.
-using BounceFn = std::function<void(int b, const std::vector<float>& prev, const std::vector<uint32_t>& widths,
-                                    std::vector<float>& energy, std::vector<float>& next)>;
+// chunks: the running chunks' indices; widths: their widths in cells.
+using BounceFn = std::function<void(int b, const std::vector<uint32_t>& chunks, const std::vector<float>& prev,
+                                    const std::vector<uint32_t>& widths, std::vector<float>& energy,
+                                    std::vector<float>& next)>;
+
+// Chunk buffers ([chunk][row][64], rows = channels x vertices) cut to `columns[c]` columns each for
+// sending, and back (zeros past them).
+Bytes packChunks(const std::vector<float>& chunks, const std::vector<uint32_t>& columns, size_t rows);
+std::vector<float> unpackChunks(const Bytes& packed, const std::vector<uint32_t>& columns, size_t rows);
 void bounceMajorIr(const SparseRows& A, uint32_t channels, uint32_t vertices, uint32_t cells, const BakeOptions& options,
                    std::vector<float>& T, LevelReport& report, std::vector<double>& activePerBounce, const BounceFn& bounce);
 

@@ -235,6 +235,12 @@ std::string predictSetup(const std::string& reportPath, int nodes, double linkMB
   const double scale = threadsHere / std::max(1.0, threadsPerNode);  // compute costs per rank, linear in threads
   Costs c;
   c.rayMs = cj.value("ray_ms", 0.0) * scale;
+  c.cellMs = cj.value("cell_ms", 0.0) * scale;
+  c.dsFixedMs = cj.value("ds_fixed_ms", 0.0);
+  c.chunkBounceMs = cj.value("chunk_bounce_ms", 0.0);
+  c.nzMsWorker = cj.value("nz_ms_worker", 0.0) * scale;
+  c.chunkBounceMsWorker = cj.value("chunk_bounce_ms_worker", 0.0);
+  c.publishFixedMs = cj.value("publish_fixed_ms", 0.0);
   c.dsMs = cj.value("ds_ms_per_vertex_cell", 0.0) * scale;
   c.nzMs = cj.value("nz_ms", 0.0) * scale;
   c.taskMs = cj.value("task_ms", 0.0) + 0.2;  // plus a Gigabit round trip and framing

@@ -230,7 +230,7 @@ private:
       maybeFail(level);
       Timer t;
       std::vector<float> energy, values;
-      rowIr_->run(reinterpret_cast<const float*>(prev_.data()), widths_, m.a, m.b, energy, values);
+      rowIr_->run(prev_.data(), widths_, m.a, m.b, energy, values);
       ms = t.ms();
       ByteWriter w;
       w.putVec(energy);
@@ -281,9 +281,9 @@ private:
     } else if (m.task == kBcastT) {
       ByteReader r(payload, "bounce chunk list");
       widths_ = r.getVec<uint32_t>();
-      const size_t chunkBytes = size_t(c_.channels) * c_.scene->vertexCount() * kIrWidth * sizeof(float);
-      if (data.size() != widths_.size() * chunkBytes) fail(PPRT_ERROR_INVALID_ARGUMENT, "broadcast T has the wrong size");
-      prev_ = std::move(data);
+      std::vector<uint32_t> packed = r.getVec<uint32_t>();
+      if (packed.size() != widths_.size()) fail(PPRT_ERROR_INVALID_ARGUMENT, "bounce chunk list is inconsistent");
+      prev_ = unpackChunks(data, packed, size_t(c_.channels) * c_.scene->vertexCount());
       prevBounce_ = int(m.bounce);
     }
   }
@@ -329,7 +329,7 @@ private:
   // V1: the level's A (from its broadcast) and T_{b-1} of the running chunks.
   std::unique_ptr<RowIr> rowIr_;
   int aLevel_ = -1, prevBounce_ = -1;
-  Bytes prev_;
+  std::vector<float> prev_;
   std::vector<uint32_t> widths_;
 };
 
