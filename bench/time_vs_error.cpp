@@ -77,7 +77,7 @@ struct Row {
   std::string mesh, env, config;
   int level = 0, cap = 0, bouncesRun = 0;
   size_t vertices = 0;
-  double bakeMs = 0, relightMs = 0, peakMiB = 0, bakePeakMiB = 0, transportMiB = 0;
+  double bakeMs = 0, relightMs = 0, peakMiB = 0, bakePeakMiB = 0, transportMiB = 0, referenceMs = 0;
   ErrorStats total, sameBounces, lighting, truncation, interp, visibility, residual;
 };
 
@@ -117,6 +117,26 @@ ErrorStats bakeStats(const std::vector<float>& rgb, const ReferenceResult& ref, 
 }
 
 
+// Expresses a statistic relative to another mean (the 8-bounce reference's), so that every column of a
+// row is a fraction of the same scene brightness.
+void renormalise(ErrorStats& s, double mean) {
+  if (!(mean > 0) || !(s.meanReference > 0)) return;
+  const double k = s.meanReference / mean;
+  s.relRmse *= k;
+  s.relRmseRaw *= k;
+  s.bias *= k;
+  s.meanReference = mean;
+}
+
+double loadAverage() {
+  double l = -1;
+  if (FILE* f = std::fopen("/proc/loadavg", "r")) {
+    if (std::fscanf(f, "%lf", &l) != 1) l = -1;
+    std::fclose(f);
+  }
+  return l;
+}
+
 std::string fmt(const char* f, double v) {
   char b[64];
   std::snprintf(b, sizeof b, f, v);
@@ -135,18 +155,18 @@ void writeCsv(const std::string& path, const std::vector<Row>& rows) {
                "mesh,vertices,env,level,config,cap,bounces_run,bake_ms,relight_ms,peak_rss_mib,bake_peak_mib,transport_mib,"
                "mean_ref_luminance,rel_rmse,rel_rmse_raw,ref_noise_rel,p99_abs,max_abs,p99_rel,max_rel,outside_3se,bias,"
                "rel_rmse_same_bounces,outside_3se_same_bounces,split_lighting,split_truncation,split_interp,"
-               "split_visibility,split_residual\n");
+               "split_visibility,split_residual,reference_s\n");
   for (const Row& r : rows) {
     const ErrorStats& t = r.total;
     std::fprintf(f,
                  "%s,%zu,%s,%d,%s,%d,%d,%.2f,%.3f,%.1f,%.1f,%.2f,%.6g,%.6g,%.6g,%.6g,%.6g,%.6g,%.6g,%.6g,%.6g,%.6g,%.6g,%.6g,"
-                 "%.6g,%.6g,%.6g,%.6g,%.6g\n",
+                 "%.6g,%.6g,%.6g,%.6g,%.6g,%.1f\n",
                  r.mesh.c_str(), r.vertices, r.env.c_str(), r.level, r.config.c_str(), r.cap, r.bouncesRun, r.bakeMs,
                  r.relightMs, r.peakMiB, r.bakePeakMiB, r.transportMiB, t.meanReference, t.relRmse, t.relRmseRaw,
                  t.meanReference > 0 ? std::sqrt(t.noiseVariance) / t.meanReference : 0.0, t.p99, t.max,
                  t.meanReference > 0 ? t.p99 / t.meanReference : 0.0, t.meanReference > 0 ? t.max / t.meanReference : 0.0,
                  t.outside3Sigma, t.bias, r.sameBounces.relRmse, r.sameBounces.outside3Sigma, r.lighting.relRmse,
-                 r.truncation.relRmse, r.interp.relRmse, r.visibility.relRmse, r.residual.relRmse);
+                 r.truncation.relRmse, r.interp.relRmse, r.visibility.relRmse, r.residual.relRmse, r.referenceMs / 1e3);
   }
   std::fclose(f);
 }
@@ -256,7 +276,9 @@ int main(int argc, char** argv) {
   try {
     auto dev = std::make_shared<ClDevice>(std::map<std::string, std::string>{{"threads", std::to_string(threads)}}, nullptr);
     dev->waitForProgram();
-    std::printf("pprt-time-vs-error: %d threads, %s, OpenCL device %s\n", threads, hostName().c_str(), dev->name().c_str());
+    const double loadStart = loadAverage();
+    std::printf("pprt-time-vs-error: %d threads, %s, OpenCL device %s, load average %.2f\n", threads, hostName().c_str(),
+                dev->name().c_str(), loadStart);
     {
       // Warm-up: PoCL compiles each kernel's work-group function on first use; keep that out of the timings.
       SceneData w = loadScene(path(meshes[0].file));
@@ -332,15 +354,18 @@ int main(int argc, char** argv) {
             row.peakMiB = double(peak) / 1048576.0;
             row.bakePeakMiB = reset ? double(peak - before) / 1048576.0 : -1;
             row.transportMiB = double(rep.transportBytes) / 1048576.0;
+            row.referenceMs = rs.ms;
             const int cellSlot = 1 + level;
-            // The bounce cap the comparisons use: the cap, or for the adaptive bake the reference's top.
-            const int cap = std::min(bc.cap, kRefBounces);
+            // The bounce cap the comparisons use: the cap, or for the adaptive bake the bounces it ran.
+            const int cap = std::min(bc.adaptive ? rep.bouncesRun : bc.cap, kRefBounces);
             row.total = bakeStats(rgb, R, 0, kRefBounces);
-            row.sameBounces = bakeStats(rgb, R, 0, cap);
+            const double mean8 = row.total.meanReference;
+            row.sameBounces = bakeStats(rgb, R, 0, cap);  // relative to its own reference's mean, as DESIGN §1
             row.lighting = referenceDifference(R, cellSlot, cap);
             row.truncation = referenceDifference(R, 0, cap);
             if (interp && cap > 0) row.interp = referenceDifference(rs.interp, 1, cap);
             row.residual = bakeStats(rgb, R, cellSlot, cap);
+            for (ErrorStats* st : {&row.lighting, &row.truncation, &row.interp, &row.residual}) renormalise(*st, mean8);
             if (bc.cap == 0) row.visibility = row.residual;
             else {
               // Visibility sampling alone: the cap-0 row of the same level (its direct part).
@@ -421,13 +446,16 @@ int main(int argc, char** argv) {
         row.peakMiB = double(peak) / 1048576.0;
         row.bakePeakMiB = reset ? double(peak - before) / 1048576.0 : -1;
         row.transportMiB = double(b.levels.back().transportBytes) / 1048576.0;
-        const int cap = std::min(bc.cap, kRefBounces);
+        row.referenceMs = headRefMs;
+        const int cap = std::min(bc.adaptive ? row.bouncesRun : bc.cap, kRefBounces);
         row.total = compareToReference(rgb, R, 0, kRefBounces);
         row.sameBounces = compareToReference(rgb, R, 0, cap);
         row.lighting = referenceDifference(R, 1, cap);
         row.truncation = referenceDifference(R, 0, cap);
         if (interp && cap > 0) row.interp = referenceDifference(P, 1, cap);
         row.residual = compareToReference(rgb, R, 1, cap);
+        for (ErrorStats* st : {&row.lighting, &row.truncation, &row.interp, &row.residual})
+          renormalise(*st, row.total.meanReference);
         headRows.push_back(row);
         std::printf("%-8s bounces run %d: bake %.0f ms, relight %.1f ms, peak %.0f MiB | rel RMSE vs 8-bounce reference %.3g%% "
                     "(raw %.3g%%), vs same-bounce reference %.3g%% | p99 %.3g%%, max %.3g%% of the mean, outside 3 se %.3g%%, "
@@ -441,6 +469,7 @@ int main(int argc, char** argv) {
       rows.insert(rows.end(), headRows.begin(), headRows.end());
     }
 
+    const double loadEnd = loadAverage();
     // Outputs.
     std::string csv = out + "/time_vs_error.csv", png = out + "/time_vs_error.png", md = out + "/time_vs_error.md";
     writeCsv(csv, rows);
@@ -460,15 +489,21 @@ int main(int argc, char** argv) {
     char date[64];
     std::strftime(date, sizeof date, "%Y-%m-%d", std::gmtime(&now));
     m << "# Run time against error\n\n"
-      << "Made by `" << command << "` on " << date << " (" << threads << " threads, " << hostName()
-      << ", OpenCL device " << dev->name() << "). Full data: [time_vs_error.csv](time_vs_error.csv).\n\n"
+      << "Made by `" << command << "` on " << date << ", run from the repository root (with the usual build folder: "
+      << "`cmake --build build --target pprt-time-vs-error && build/bench/pprt-time-vs-error`; `--quick` for a "
+      << "one-minute smoke run) on " << threads << " threads, " << hostName() << ", OpenCL device " << dev->name()
+      << ". The machine was shared: load average " << fmt("%.1f", loadStart) << " at the start, " << fmt("%.1f", loadEnd)
+      << " at the end (on " << hardwareThreads() << " cores), so the times are upper bounds. "
+      << "Full data: [time_vs_error.csv](time_vs_error.csv).\n\n"
       << "![bake time vs relative RMSE](time_vs_error.png)\n\n"
       << "Error = per-vertex luminance against a path-traced reference (`lib/reference`: double precision, "
          "continuous sphere, true hit points, 8 bounces, next-event estimation + cosine sampling with MIS), "
          "relative RMSE = RMSE / mean reference luminance with the reference's noise removed "
          "(sqrt(max(0, MSE - mean squared standard error))). Albedo 0.8 grey. Bake time: `runBake` wall time "
          "(BVH, trace, DS, IR); relight: `relightHost` (device relight and read-back); peak: process peak RSS "
-         "(and the bake's own rise above the RSS before it).\n\n";
+         "(and the bake's own rise above the RSS before it). Error columns: fractions of the mean luminance of "
+         "the 8-bounce reference, except *same-bounce*, relative to the reference with the bake's bounce cap "
+         "(the adaptive bake: the bounces it ran), as DESIGN §1's prototype figures are.\n\n";
     if (!headRows.empty()) {
       m << "## Headline: the Stanford bunny (35,947 vertices), level " << headRows[0].level
         << ", Eucalyptus Grove\n\nReference: " << headlineSpp << " paths per vertex, " << fmt("%.1f", headRefMs / 1e3)
