@@ -58,6 +58,53 @@ __kernel void pprt_ir(__global const uint* rowPtr, __global const uint* cols, __
   }
 }
 
+// The same bounce for one channel of the chunk buffers: the bake launches it per channel so each
+// launch streams one channel's prev plane (vertices x 64 floats, ~9 MiB for the bunny), which stays
+// in cache, instead of all three at once. Same arithmetic per channel as pprt_ir.
+__kernel void pprt_ir_channel(__global const uint* rowPtr, __global const uint* cols, __global const float* vals,
+                              __global const uint* rowVertex, uint rows, uint vertices, uint channel,
+                              __global const float* albedo, __global const float* prev, __global float* cur,
+                              __global float* transport, uint cells, uint chunkStart, uint width,
+                              __global float* energy) {
+  uint r = get_global_id(0);
+  if (r >= rows) return;
+  uint v = rowVertex[r];
+  uint begin = rowPtr[r], end = rowPtr[r + 1];
+  __global const float* src = prev + (ulong)channel * vertices * PPRT_IR_WIDTH;
+  float16 a0 = (float16)(0.0f), a1 = (float16)(0.0f), a2 = (float16)(0.0f), a3 = (float16)(0.0f);
+  for (uint e = begin; e < end; ++e) {
+    float w = vals[e];
+    __global const float* p = src + (ulong)cols[e] * PPRT_IR_WIDTH;
+    a0 += w * vload16(0, p);
+    a1 += w * vload16(1, p);
+    a2 += w * vload16(2, p);
+    a3 += w * vload16(3, p);
+  }
+  float rho = albedo[3 * v + channel];
+  a0 *= rho;
+  a1 *= rho;
+  a2 *= rho;
+  a3 *= rho;
+  __global float* dst = cur + ((ulong)channel * vertices + v) * PPRT_IR_WIDTH;
+  vstore16(a0, 0, dst);
+  vstore16(a1, 1, dst);
+  vstore16(a2, 2, dst);
+  vstore16(a3, 3, dst);
+  __global float* t = transport + ((ulong)channel * vertices + v) * cells + chunkStart;
+  if (width == PPRT_IR_WIDTH) {
+    vstore16(vload16(0, t) + a0, 0, t);
+    vstore16(vload16(1, t) + a1, 1, t);
+    vstore16(vload16(2, t) + a2, 2, t);
+    vstore16(vload16(3, t) + a3, 3, t);
+  } else {
+    for (uint k = 0; k < width; ++k) t[k] += dst[k];
+  }
+  float16 s = (a0 + a1) + (a2 + a3);
+  float8 s8 = s.lo + s.hi;
+  float4 s4 = s8.lo + s8.hi;
+  energy[(ulong)channel * rows + r] = (s4.x + s4.y) + (s4.z + s4.w);
+}
+
 // Sum of each PPRT_IR_WIDTH-float row of a chunk buffer (the energy of the chunk of T0).
 __kernel void pprt_row_sums(__global const float* buf, uint rows, __global float* out) {
   uint r = get_global_id(0);

@@ -289,7 +289,7 @@ std::shared_ptr<Transport> shadeVisibility(const std::shared_ptr<ClDevice>& dev,
   zeroBuffer(q, q1.mem, chunkBytes);
   zeroBuffer(q, q2.mem, chunkBytes);
   std::vector<float> hostEnergy(size_t(channels) * std::max(rows, nv));
-  cl_kernel kir = dev->kernel("pprt_ir");
+  cl_kernel kir = dev->kernel("pprt_ir_channel");
   cl_kernel ksum = dev->kernel("pprt_row_sums");
   const uint32_t sumRows = channels * nv;
   auto sumFloats = [](const std::vector<float>& v, size_t n) {
@@ -317,10 +317,13 @@ std::shared_ptr<Transport> shadeVisibility(const std::shared_ptr<ClDevice>& dev,
     rep.bounceEnergy[0] += e0;
     cl_mem prev = p0.mem, cur = q1.mem, spare = q2.mem;
     for (int b = 1; b <= o.bounces; ++b) {
-      setArgs(kir, 0, rowPtr, cols, vals, rowVertex, rows, nv, channels, albedo, prev, cur, t->buffer, cells, start,
-              width, energy.mem);
+      // One launch per channel (see pprt_ir_channel): the stop below still sums all channels.
       size_t gi = roundUp(rows, kRowGroup), li = kRowGroup;
-      checkCL(clEnqueueNDRangeKernel(q, kir, 1, nullptr, &gi, &li, 0, nullptr, nullptr), "pprt_ir");
+      for (uint32_t ch = 0; ch < channels; ++ch) {
+        setArgs(kir, 0, rowPtr, cols, vals, rowVertex, rows, nv, ch, albedo, prev, cur, t->buffer, cells, start, width,
+                energy.mem);
+        checkCL(clEnqueueNDRangeKernel(q, kir, 1, nullptr, &gi, &li, 0, nullptr, nullptr), "pprt_ir_channel");
+      }
       checkCL(clEnqueueReadBuffer(q, energy.mem, CL_TRUE, 0, size_t(channels) * rows * sizeof(float),
                                   hostEnergy.data(), 0, nullptr, nullptr),
               "read IR energy");

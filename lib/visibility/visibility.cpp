@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <chrono>
 #include <limits>
+#include <exception>
+#include <mutex>
 #include <thread>
 
 #include "core/sysinfo.h"
@@ -128,7 +130,7 @@ Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const 
   const float* nrm = scene.normals.data();
   const uint32_t* tri = scene.triangles.data();
 
-  auto work = [&]() {
+  auto workBody = [&]() {
     RTCIntersectContext ctx;
     std::vector<std::pair<uint32_t, float>> pairs;
     std::vector<CellResult> results;
@@ -281,6 +283,22 @@ Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const 
     }
   };
 
+  // Any exception in a worker (out of memory) stops the others and is rethrown after every thread
+  // has been joined: a joinable thread left behind would abort the process.
+  std::mutex errorLock;
+  std::exception_ptr error;
+  auto keep = [&](std::exception_ptr e) {
+    std::lock_guard<std::mutex> g(errorLock);
+    if (!error) error = e;
+    cancelled = true;
+  };
+  auto work = [&]() {
+    try {
+      workBody();
+    } catch (...) {
+      keep(std::current_exception());
+    }
+  };
   int nthreads = std::max(1, options.threads);
   std::vector<std::thread> pool;
   for (int t = 1; t < nthreads; ++t) pool.emplace_back(work);
@@ -292,7 +310,13 @@ Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const 
       finished = true;
     });
     while (!finished.load()) {
-      if (!options.progress(verticesDone.load(), int64_t(nv))) {
+      bool keepGoing = false;
+      try {
+        keepGoing = options.progress(verticesDone.load(), int64_t(nv));
+      } catch (...) {
+        keep(std::current_exception());
+      }
+      if (!keepGoing) {
         cancelled = true;
         break;
       }
@@ -303,6 +327,7 @@ Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const 
     work();
   }
   for (auto& t : pool) t.join();
+  if (error) std::rethrow_exception(error);
   if (cancelled) fail(PPRT_ERROR_CANCELLED, "bake cancelled during ray tracing");
   if (options.progress) options.progress(int64_t(nv), int64_t(nv));
   vis.traceMs = timer.ms();
