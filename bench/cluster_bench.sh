@@ -25,7 +25,14 @@ R=${R:-3}          # last level of the model and broadcast runs
 RP=${RP:-3}        # last level of the P = 1..4 runs
 RPAPER=${RPAPER:-4}
 [ "${QUICK:-0}" = 1 ] && R=2 RP=2 RPAPER=2
-mpi() { local n=$1; shift; timeout 1800 mpiexec -n "$n" "$cluster" "$@"; }
+# Each run's whole output goes to run.log; a failed run stops the benchmark with its tail.
+mpi() {
+  local n=$1; shift
+  if ! timeout 1800 mpiexec -n "$n" "$cluster" "$@" > run.log 2>&1; then
+    echo "FAILED: mpiexec -n $n pprt-cluster $*"; tail -30 run.log; exit 1
+  fi
+  cat run.log
+}
 
 "$cluster" make-scene "bunny-plane:$data/meshes/bun_zipper.ply" -o bunny_plane.ply
 "$cluster" make-scene box --detail 6 -o box.ply
@@ -58,8 +65,11 @@ done
 # 4. Calibration run for the paper's setup: the bunny to level RPAPER (V2 and V1, P = 3).
 echo "== bunny to level $RPAPER"
 mpi 3 bunny.ply --max-level $RPAPER --bounces 8 --mode v2 -o paper_v2.pprt | grep -E "ready|^model" || true
-"$cluster" predict paper_v2.report.json --nodes 12 --link-mbs 117 --threads-per-node 4 --levels 0 "$RPAPER" --json paper12.json
-"$cluster" predict paper_v2.report.json --nodes 3 --link-mbs 117 --threads-per-node 4 --levels 0 "$RPAPER" --json paper3.json
+for nodes in 2 4 6 8 10 12; do
+  "$cluster" predict paper_v2.report.json --nodes $nodes --link-mbs 117 --threads-per-node 4 --levels 0 "$RPAPER" \
+    --json paper$nodes.json > /dev/null
+done
+"$cluster" predict paper_v2.report.json --nodes 12 --link-mbs 117 --threads-per-node 4 --levels 0 "$RPAPER"
 
 mkdir -p "$out"
 cp m_bunny_plane_v1.timeline.png "$out/cluster_timeline_v1.png"

@@ -163,6 +163,26 @@ if pred:
                   last["directions"], last["v1_level"]["ir_ms"] + last["v1_level"]["comm_ms"] + last["v1_level"]["ds_ms"],
                   last["v2_level"]["ir_ms"]))
     json.dump(pred, open(os.path.join(out, "cluster_paper.json"), "w"), indent=2)
+# Figure 5 (and 3): one level alone, by node count.
+md.append("\n### One level alone by node count (the paper's Figures 3 and 5: V1 = all parallel, V2 = IR on the master)\n")
+md.append("Predicted ms for the bunny (every ray of the level traced, as the paper's non-progressive runs), 4 threads per "
+          "node, Gigabit Ethernet. The paper found V2 better at 96 directions and V1 better at 384 for its small bunny "
+          "(Figure 5 (a)-(b) against Figure 3); here IR is cheap next to tracing (merged A, 64-cell chunks), so V2 stays ahead.\n")
+nodes = [n for n in [2, 4, 6, 8, 10, 12] if os.path.exists(os.path.join(work, "paper%d.json" % n))]
+levels = [r for r in [2, 3, 4] if r <= RPAPER]
+md.append("| nodes |" + "".join(" L%d (%d) V1 | L%d V2 |" % (r, 6 * 4 ** r, r) for r in levels))
+md.append("|---|" + "---|---|" * len(levels))
+rows = []
+for n in nodes:
+    pj = {e["level"]: e for e in json.load(open(os.path.join(work, "paper%d.json" % n)))}
+    cells = []
+    for r in levels:
+        e = pj.get(r)
+        cells += [e["v1_alone_ms"], e["v2_alone_ms"]] if e else [None, None]
+    rows.append([n] + cells)
+    md.append("| %d |" % n + "".join(" %.0f |" % x if x is not None else " - |" for x in cells))
+write_csv("cluster_nodes.csv", ["nodes"] + sum([["L%d_v1_ms" % r, "L%d_v2_ms" % r] for r in levels], []), rows)
+
 md.append("\nFigure 7 analogues (bunny on a plane, P = 3, levels 0-%d): `docs/cluster_timeline_v1.png`, "
           "`docs/cluster_timeline_v2.png` (CSV beside them).\n" % R)
 open(os.path.join(out, "cluster_bench.md"), "w").write("\n".join(md) + "\n")

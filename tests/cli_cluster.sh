@@ -26,7 +26,11 @@ opts=(--max-level 2 --bounces 8 -q --heartbeat-timeout 20)
 mpi scene.ply "${opts[@]}" --mode v1 -o v1.pprt
 mpi scene.ply "${opts[@]}" --mode v2 -o v2.pprt --shuffle-tasks 17
 mpi scene.ply "${opts[@]}" --mode auto -o auto.pprt > /dev/null
-for m in v1 v2 auto; do
+# Other rank counts: 2 (one worker) and 4 (three workers; the 2 cores oversubscribed, tiny scene).
+timeout 120 mpiexec -n 2 "$cluster" scene.ply "${opts[@]}" --mode v1 -o p2.pprt --shuffle-tasks 5
+timeout 120 mpiexec -n 4 "$cluster" scene.ply "${opts[@]}" --mode v1 -o p4.pprt --shuffle-tasks 9
+timeout 120 mpiexec -n 4 "$cluster" scene.ply "${opts[@]}" --mode v2 -o p4v2.pprt
+for m in v1 v2 auto p2 p4 p4v2; do
   same "$m.pprt" ref.pprt
   for r in 0 1 2; do same "$m.L$r.pprt" "ref.L$r.pprt"; done
 done

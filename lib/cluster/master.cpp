@@ -120,7 +120,8 @@ private:
     std::fprintf(stderr, "pprt-cluster: error: %s\n", msg.c_str());
     std::fflush(stderr);
     // A level being written completes (atomically) before the job ends, if it does so soon.
-    if (writer_.valid()) writer_.wait_for(std::chrono::seconds(30));
+    std::shared_future<void> w = currentWriter();
+    if (w.valid()) w.wait_for(std::chrono::seconds(30));
     int done = -1;
     {
       std::lock_guard<std::mutex> g(pubLock_);
@@ -600,7 +601,7 @@ private:
     if (haveBcastA_ && haveBcastT0_ && haveBcastTb_) return;
     const uint32_t cells = T.empty() ? 0 : uint32_t(T.size() / (size_t(c_.channels) * nv_));
     auto measure = [&](const uint8_t* p, size_t n, double* ratio) {
-      n = std::min(n, c_.opt.blockBytes * 2);
+      n = std::min(n, size_t(1) << 20);  // 1 MiB says enough about the ratio; this is on the critical path
       if (n < 4096) return;
       Timer t;
       Block b = encodeBlock(p, n, true);
@@ -622,7 +623,7 @@ private:
     }
     if (!haveBcastT0_) {
       const CellLevel& cl = cellLevel(vis.level);
-      const size_t want = c_.opt.blockBytes * 2 / 4, vs = std::min(nv_, std::max<size_t>(1, want / size_t(vis.cells)));
+      const size_t want = (size_t(1) << 20) / 4, vs = std::min(nv_, std::max<size_t>(1, want / size_t(vis.cells)));
       std::vector<float> t0(vs * size_t(vis.cells), 0.0f);
       for (size_t v = 0; v < vs; ++v) {
         const float* n = &c_.scene->normals[3 * v];
@@ -1044,6 +1045,7 @@ private:
     log("level %d (%d cells) ready at %.1f ms [%s]: %lld rays traced, %lld reused, %d bounces -> %s\n", r,
         int(cellCount(r)), ready, snapshot.mode.c_str(), (long long)snapshot.rep.raysTraced,
         (long long)snapshot.rep.raysReused, snapshot.rep.bouncesRun, levelPath(c_.opt.output, r).c_str());
+    std::lock_guard<std::mutex> g(writerLock_);  // publish runs on the V2 job's thread too
     std::shared_future<void> before = writer_;
     writer_ = std::async(std::launch::async, [this, idx, snapshot, T = std::move(T), onDevice, before]() {
                 if (before.valid()) before.get();
@@ -1102,11 +1104,17 @@ private:
     }
   }
 
+  std::shared_future<void> currentWriter() {
+    std::lock_guard<std::mutex> g(writerLock_);
+    return writer_;
+  }
+
   void waitWriter() {
-    if (!writer_.valid()) return;
-    while (writer_.wait_for(std::chrono::milliseconds(2)) != std::future_status::ready) pump();
+    std::shared_future<void> w = currentWriter();
+    if (!w.valid()) return;
+    while (w.wait_for(std::chrono::milliseconds(2)) != std::future_status::ready) pump();
     try {
-      writer_.get();
+      w.get();
     } catch (const std::exception& e) {
       fatal(std::string("rank 0 (the master) could not write a level: ") + e.what());
     }
@@ -1307,6 +1315,7 @@ private:
   std::mutex printLock_, pubLock_;
   std::future<void> job_;
   std::shared_future<void> writer_;
+  std::mutex writerLock_;
   int writtenLevel_ = -1;
   std::mutex fitLock_;
   uint64_t pendingBcastRaw_ = 0;

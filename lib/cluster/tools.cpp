@@ -300,9 +300,15 @@ std::string predictSetup(const std::string& reportPath, int nodes, double linkMB
     Prediction p2 = predictV2(L, c, s, 0);
     traceEnd += p2.traceMs;
     masterEnd = std::max(traceEnd, masterEnd) + p2.irMs + p2.publishMs;
-    std::printf("%5d  %10.0f  %11.0f  %11.0f   %s\n", r, L.cells, v1, masterEnd, measured ? "measured" : "forecast");
+    // One level alone (not progressive: every ray traced, nothing to wait for), as the paper's Figures 3-5.
+    LevelShape alone = L;
+    alone.raysTraced = L.raysTested;
+    const double s1 = predictV1(alone, c, s, 0).totalMs, s2 = predictV2(alone, c, s, 0).totalMs;
+    std::printf("%5d  %10.0f  %11.0f  %11.0f   %s (one level alone: V1 %.0f, V2 %.0f)\n", r, L.cells, v1, masterEnd,
+                measured ? "measured" : "forecast", s1, s2);
     out.push_back({{"level", r}, {"directions", L.cells}, {"v1_ms", v1}, {"v2_ms", masterEnd},
-                   {"v1_level", p1.json()}, {"v2_level", p2.json()}, {"shape", measured ? "measured" : "forecast"}});
+                   {"v1_level", p1.json()}, {"v2_level", p2.json()}, {"v1_alone_ms", s1}, {"v2_alone_ms", s2},
+                   {"shape", measured ? "measured" : "forecast"}});
   }
   std::fflush(stdout);
   return out.dump(2);
