@@ -34,6 +34,10 @@ for m in v1 v2 auto p2 p4 p4v2; do
   same "$m.pprt" ref.pprt
   for r in 0 1 2; do same "$m.L$r.pprt" "ref.L$r.pprt"; done
 done
+# RGB albedo (three channels through every kernel and message).
+"$pprt" bake scene.ply --progressive --level 2 --bounces 8 --albedo 0.8,0.6,0.4 -o rgbref.pprt -q
+mpi scene.ply "${opts[@]}" --albedo 0.8,0.6,0.4 --mode v1 -o rgb.pprt
+same rgb.pprt rgbref.pprt
 test -s v1.timeline.csv && test -s v1.timeline.png && test -s v1.timeline.levels.csv || fail "no timeline"
 grep -q "^0,2,publish" v1.timeline.csv || fail "timeline lacks the master's publication"
 grep -q ",ir," v1.timeline.csv || fail "V1 timeline lacks worker IR"
