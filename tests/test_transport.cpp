@@ -165,6 +165,10 @@ TEST_CASE("the OpenCL DS, IR and relight kernels equal a double-precision host i
     }
     INFO("rgb " << rgb << " worst relative " << worst);
     CHECK(bad == 0);
+    // Reported energies are the sums of the bounce terms (level 2 has a partial 32-cell chunk).
+    double e0 = 0;
+    for (double x : hostDs(s, vis, channels)) e0 += x;
+    CHECK(r.levels[0].bounceEnergy[0] == Approx(e0).epsilon(1e-5));
 
     // Relight: kernel vs host double with a random light.
     std::vector<float> light(3 * cells);

@@ -232,7 +232,7 @@ void firstBounceChunk(const std::vector<float>& T, uint32_t channels, uint32_t n
       if (k < width)
         dst[k] = src[start + k];
       else
-        dst[k] = chunk > 0 ? src[start - kIrWidth + k] : 0.0f;  // bake.cpp's stale P0 columns
+        dst[k] = 0.0f;  // as bake.cpp: a partial chunk's columns past its width are zero
     }
   }
 }

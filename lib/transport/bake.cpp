@@ -301,7 +301,9 @@ std::shared_ptr<Transport> shadeVisibility(const std::shared_ptr<ClDevice>& dev,
   const uint32_t nchunks = (cells + kIrWidth - 1) / kIrWidth;
   for (uint32_t c = 0; c < nchunks; ++c) {
     const uint32_t start = c * kIrWidth, width = std::min<uint32_t>(kIrWidth, cells - start);
-    // The chunk of T0 (every vertex, every channel) into P0; columns past width stay zero.
+    // The chunk of T0 (every vertex, every channel) into P0; columns past width must be zero (a
+    // partial last chunk would otherwise see the previous chunk's columns in its energy sums).
+    if (width < uint32_t(kIrWidth) && c > 0) zeroBuffer(q, p0.mem, chunkBytes);
     size_t srcOrigin[3] = {start * sizeof(float), 0, 0}, dstOrigin[3] = {0, 0, 0};
     size_t region[3] = {width * sizeof(float), size_t(channels) * nv, 1};
     checkCL(clEnqueueCopyBufferRect(q, t->buffer, p0.mem, srcOrigin, dstOrigin, region, cells * sizeof(float), 0,
