@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstring>
+#include <nlohmann/json.hpp>
 #include <numeric>
 
 #include "sphere/cells.h"
@@ -254,4 +255,23 @@ TEST_CASE("skips: horizon cells are not traced, grey is one channel, unoccluded 
   std::vector<float> light = constantLight(2, 1.0f, 0.5f, 0.25f);
   std::vector<float> ra = relightHost(*skip.transport, light), rb = relightHost(*full.transport, light);
   for (size_t i = 0; i < ra.size(); ++i) REQUIRE(ra[i] == Approx(rb[i]).epsilon(1e-5).margin(1e-7));
+}
+
+TEST_CASE("a bake stopped by the bounce cap says so and estimates the energy left", "[transport]") {
+  SceneData s = pprt_test::toScene(pprt_test::box(2.0, 4, /*inward=*/true), 0.95f);
+  // Open the box's top: drop the triangles of the +Y face (its vertices all have y = +1).
+  std::vector<uint32_t> kept;
+  for (size_t t = 0; t < s.triangles.size(); t += 3) {
+    bool top = true;
+    for (int k = 0; k < 3; ++k) top = top && s.positions[3 * s.triangles[t + k] + 1] > 0.999f;
+    if (!top) kept.insert(kept.end(), s.triangles.begin() + long(t), s.triangles.begin() + long(t) + 3);
+  }
+  SceneData open = pprt::sceneFromArrays(s.positions.data(), s.vertexCount(), kept.data(), kept.size() / 3, nullptr);
+  for (float& a : open.albedo) a = 0.95f;
+  auto capped = nlohmann::json::parse(bake(open, 2, 2).reportJson)["levels"][0];
+  CHECK(capped["stopped_at_bounce_cap"].get<bool>());
+  CHECK(capped["energy_left_fraction_estimate"].get<double>() > 1e-3);
+  auto converged = nlohmann::json::parse(bake(open, 2, 200).reportJson)["levels"][0];
+  CHECK_FALSE(converged["stopped_at_bounce_cap"].get<bool>());
+  CHECK(converged["bounces_run"].get<int>() < 200);
 }

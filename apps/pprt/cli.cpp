@@ -69,6 +69,9 @@ pprt::EnvironmentRef EnvOptions::open(const pprt::DeviceRef& dev) const {
   pprt::check(pprtSetEnvironmentFloat(env.get(), "rotate", rotate), dev.get());
   pprt::check(pprtSetEnvironmentFloat(env.get(), "scale", scale), dev.get());
   pprt::check(pprtCommitEnvironment(env.get()), dev.get());
+  const char* used = nullptr;
+  pprt::check(pprtGetEnvironmentString(env.get(), "layout", &used), dev.get());
+  std::fprintf(stderr, "environment %s: %s layout\n", spec.c_str(), used);
   return env;
 }
 
@@ -122,6 +125,13 @@ void printBakeReport(const std::string& text) {
                 (long long)l["rows_with_occlusion"], (long long)l["ir_nnz"], (long long)l["ir_nnz_before_merge"],
                 int(l["bounces_run"]));
     for (auto& e : l["bounce_energy_fraction"]) std::printf(" %.3g", double(e));
+    if (l.value("stopped_at_bounce_cap", false)) {
+      double left = l.value("energy_left_fraction_estimate", 0.0);
+      if (left < 0)
+        std::printf("\n  warning: stopped at the bounce cap and the bounces are not shrinking (albedo near 1?)");
+      else
+        std::printf("\n  warning: stopped at the bounce cap with about %.3g of the energy left (raise --bounces)", left);
+    }
     std::printf("\n  time: trace %.1f ms, merge %.1f ms, DS %.1f ms, IR %.1f ms, published at %.1f ms | transport %s, I+A %s, peak RSS %s\n",
                 double(l["trace_ms"]), double(l["merge_ms"]), double(l["ds_ms"]), double(l["ir_ms"]),
                 double(l["published_ms"]), mib(double(l["transport_bytes"])).c_str(),

@@ -373,6 +373,18 @@ nlohmann::json levelJson(const LevelReport& r) {
   for (double e : r.bounceEnergy) total += e;
   for (double e : r.bounceEnergy) rel.push_back(total > 0 ? e / total : 0.0);
   j["bounce_energy_fraction"] = rel;
+  // Stopped by the cap rather than the threshold: estimate what the remaining bounces would add
+  // from the last two (a geometric tail, ratio q = E_b / E_{b-1}).
+  const size_t nb = r.bounceEnergy.size();
+  bool capped = !r.irSkipped && nb >= 2 && total > 0 && r.bounceEnergy[nb - 1] > r.threshold * total;
+  j["stopped_at_bounce_cap"] = capped;
+  // With a single bounce there is no ratio: the next bounce is taken to be as large as the last.
+  double left = capped ? r.bounceEnergy[nb - 1] / total : 0.0;
+  if (capped && nb >= 3 && r.bounceEnergy[nb - 2] > 0) {
+    double q = r.bounceEnergy[nb - 1] / r.bounceEnergy[nb - 2];
+    left = q < 1 ? r.bounceEnergy[nb - 1] * q / (1 - q) / total : -1.0;  // -1: not converging
+  }
+  j["energy_left_fraction_estimate"] = left;
   j["channels"] = r.channels;
   j["trace_ms"] = r.traceMs;
   j["merge_ms"] = r.mergeMs;
@@ -472,6 +484,7 @@ BakeResult runBake(const std::shared_ptr<ClDevice>& dev, const std::shared_ptr<c
     rep.traceMs = vis->traceMs;
     rep.mergeMs = vis->mergeMs;
     rep.channels = int(channels);
+    rep.threshold = o.adaptive ? o.threshold : 0.0;
     rep.visibilityBytes = int64_t(vis->bytes());
     std::shared_ptr<Transport> t;
     try {

@@ -64,6 +64,7 @@ struct LevelReport {
   double traceMs = 0, mergeMs = 0, dsMs = 0, irMs = 0, publishedMs = 0;
   bool irSkipped = false;
   int channels = 1;
+  double threshold = 0;                 // the adaptive stop's threshold (0: adaptive off)
   int64_t transportBytes = 0, visibilityBytes = 0, peakRssBytes = 0;
 };
 
