@@ -335,7 +335,7 @@ cl_mem makeBuffer(cl_context ctx, cl_mem_flags flags, size_t bytes, const void* 
 
 template <typename T>
 void setArg(cl_kernel k, cl_uint i, const T& v) {
-  checkCL(clSetKernelArg(k, i, sizeof(T), &v), "clSetKernelArg (pprt_ir)");
+  checkCL(clSetKernelArg(k, i, sizeof(T), &v), "clSetKernelArg (pprt_ir_channel)");
 }
 
 void release(cl_mem& m) {
@@ -381,7 +381,7 @@ void RowIr::run(const float* prev, const std::vector<uint32_t>& widths, uint64_t
   std::lock_guard<std::mutex> g(dev_->lock());
   cl_context ctx = dev_->context();
   cl_command_queue q = dev_->queue();
-  cl_kernel k = dev_->kernel("pprt_ir");
+  cl_kernel k = dev_->kernel("pprt_ir_channel");
   cl_mem energyBuf = makeBuffer(ctx, CL_MEM_READ_WRITE, ch * size_t(r1) * sizeof(float), nullptr);
   struct Guard {
     cl_mem& m;
@@ -400,7 +400,7 @@ void RowIr::run(const float* prev, const std::vector<uint32_t>& widths, uint64_t
     setArg(k, 3, rowVertex_);
     setArg(k, 4, rows);
     setArg(k, 5, vertices_);
-    setArg(k, 6, channels_);
+    // arg 6, the channel, is set per launch below (one launch per channel, as bake.cpp does).
     setArg(k, 7, albedoBuf_);
     setArg(k, 8, prevBuf);
     setArg(k, 9, cur_);
@@ -410,7 +410,11 @@ void RowIr::run(const float* prev, const std::vector<uint32_t>& widths, uint64_t
     setArg(k, 13, width);
     setArg(k, 14, energyBuf);
     size_t offset = size_t(r0), global = (n + 63) / 64 * 64, local = 64;
-    checkCL(clEnqueueNDRangeKernel(q, k, 1, &offset, &global, &local, 0, nullptr, nullptr), "pprt_ir (cluster rows)");
+    for (uint32_t cc = 0; cc < channels_; ++cc) {
+      setArg(k, 6, cc);
+      checkCL(clEnqueueNDRangeKernel(q, k, 1, &offset, &global, &local, 0, nullptr, nullptr),
+              "pprt_ir_channel (cluster rows)");
+    }
     for (size_t cc = 0; cc < ch; ++cc)
       checkCL(clEnqueueReadBuffer(q, energyBuf, CL_FALSE, (cc * size_t(r1) + size_t(r0)) * sizeof(float), n * sizeof(float),
                                   energy.data() + (c * ch + cc) * n, 0, nullptr, nullptr),
