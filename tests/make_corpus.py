@@ -473,6 +473,13 @@ def pprts(out):
     good = pprt_file()
     write(out, "good/tri.pprt", good)
     write(out, "good/tri_rgb.pprt", pprt_file(channels=3))
+    # dtype 1: the same file with its transport block byte-planed (byte b of every float, b = 0..3),
+    # written here independently of the C++ writer; it must read back as tri.pprt does.
+    def planed(blocks):
+        trns = struct.pack("<18f", *[0.25 + 0.01 * i for i in range(18)])
+        planes = b"".join(trns[b::4] for b in range(4))
+        return [block(b"TRNS", trns, compressed=zlib.compress(planes, 1))] + blocks[1:]
+    write(out, "good/tri_planes.pprt", pprt_file(blocks_fn=planed, header_kw={"dtype": 1}))
     first_block = 52
     trns_len = 24 + len(zlib.compress(struct.pack("<18f", *[0.25 + 0.01 * i for i in range(18)]), 1))
 
@@ -499,7 +506,7 @@ def pprts(out):
     bad(out, k, "pprt/wrong_level.pprt", pprt_file(header_kw={"level": 1}), "")
     bad(out, k, "pprt/huge_level.pprt", pprt_file(header_kw={"level": 40, "cells": 0}), "level")
     bad(out, k, "pprt/bad_channels.pprt", pprt_file(header_kw={"channels": 2}), "channels")
-    bad(out, k, "pprt/bad_dtype.pprt", pprt_file(header_kw={"dtype": 1}), "dtype")
+    bad(out, k, "pprt/bad_dtype.pprt", pprt_file(header_kw={"dtype": 2}), "dtype")
     bad(out, k, "pprt/huge_vertices.pprt", pprt_file(header_kw={"nv": 0xffffffff, "level": 14, "cells": 6 * 4**14}),
         "declares more data")
     bad(out, k, "pprt/huge_triangles.pprt", pprt_file(header_kw={"ntri": 0xffffffff}), "")

@@ -94,7 +94,8 @@ TEST_CASE("the good controls of the corpus load", "[corpus]") {
   const char* good[][2] = {{"mesh", "good/tet.ply"},    {"mesh", "good/tet_binary.ply"}, {"mesh", "good/tet.obj"},
                            {"mesh", "good/tet.off"},    {"mesh", "good/tet.stl"},        {"mesh", "good/tet_ascii.stl"},
                            {"env", "good/latlong.exr"}, {"env", "good/latlong.hdr"},     {"env", "good/latlong.pfm"},
-                           {"env", "good/latlong_grey.pfm"}, {"pprt", "good/tri.pprt"},  {"pprt", "good/tri_rgb.pprt"}};
+                           {"env", "good/latlong_grey.pfm"}, {"pprt", "good/tri.pprt"},  {"pprt", "good/tri_rgb.pprt"},
+                           {"pprt", "good/tri_planes.pprt"}};
   for (auto& g : good) {
     const std::string path = kCorpus + "/" + g[1];
     INFO(path);
@@ -103,6 +104,20 @@ TEST_CASE("the good controls of the corpus load", "[corpus]") {
     INFO(d.message());
     CHECK(e == PPRT_ERROR_NONE);
   }
+  // The byte-planed file (dtype 1, written by the Python generator) holds the same floats as the
+  // plain one (dtype 0).
+  auto readValues = [&](const std::string& name) {
+    PPRTTransport t = nullptr;
+    std::vector<float> v(18, -1.0f);
+    if (pprtLoadTransport(d.dev, (kCorpus + "/good/" + name).c_str(), &t) == PPRT_ERROR_NONE) {
+      CHECK(pprtReadTransport(t, v.data(), v.size()) == PPRT_ERROR_NONE);
+      pprtReleaseTransport(t);
+    }
+    return v;
+  };
+  const std::vector<float> plain = readValues("tri.pprt"), planed = readValues("tri_planes.pprt");
+  CHECK(plain[17] == float(0.25 + 0.01 * 17));
+  CHECK(plain == planed);
   // An STL triangle with a repeated corner is dropped as degenerate (OpenMesh's reader drops it).
   PPRTScene scene = nullptr;
   REQUIRE(pprtNewSceneFromFile(d.dev, (kCorpus + "/good/tet_degenerate.stl").c_str(), &scene) == PPRT_ERROR_NONE);

@@ -55,10 +55,11 @@ struct Measured {
   int64_t peak = 0;        // peak RSS during the bake
   int64_t estimate = 0;    // the report's memory_estimate_bytes
   int64_t reportPeak = 0;  // the report's peak_rss_bytes
+  int64_t transport = 0;   // bytes of the final transport
 };
 
 // Bakes in a forked child and returns what it measured.
-Measured measureBake(const std::string& mesh, int level, bool progressive, bool rgb) {
+Measured measureBake(const std::string& mesh, int level, bool progressive, bool rgb, int overlap) {
   int fds[2];
   REQUIRE(pipe(fds) == 0);
   pid_t pid = fork();
@@ -84,6 +85,7 @@ Measured measureBake(const std::string& mesh, int level, bool progressive, bool 
       pprtNewBake(scene, &bake);
       pprtSetBakeInt(bake, "level", level);
       pprtSetBakeInt(bake, "progressive", progressive);
+      pprtSetBakeInt(bake, "overlap", overlap);
       pprtCommitBake(bake);
       m.before = statusBytes("VmRSS");
       if (!resetPeak()) {
@@ -95,6 +97,7 @@ Measured measureBake(const std::string& mesh, int level, bool progressive, bool 
         nlohmann::json j = nlohmann::json::parse(report);
         m.estimate = j["memory_estimate_bytes"].get<int64_t>();
         m.reportPeak = j["peak_rss_bytes"].get<int64_t>();
+        m.transport = j["levels"].back()["transport_bytes"].get<int64_t>();
         m.ok = 1;
         pprtReleaseTransport(t);
       }
@@ -127,15 +130,17 @@ TEST_CASE("the memory estimate is within 25% of the measured peak", "[memory]") 
     const char* mesh;
     int level;
     bool progressive, rgb;
+    int overlap;
   } configs[] = {
-      {"meshes/bun_zipper_res2.ply", 4, false, false},  // transport-dominated, grey
-      {"meshes/bun_zipper_res2.ply", 4, false, true},   // RGB: 3 channels of transport and IR chunks
-      {"meshes/bun_zipper_res3.ply", 5, false, false},  // fewer vertices, more cells
-      {"meshes/bun_zipper_res2.ply", 4, true, false},   // progressive 0..4 with overlap
+      {"meshes/bun_zipper_res2.ply", 4, false, false, -1},  // transport-dominated, grey
+      {"meshes/bun_zipper_res2.ply", 4, false, true, -1},   // RGB: 3 channels of transport and IR chunks
+      {"meshes/bun_zipper_res3.ply", 5, false, false, -1},  // fewer vertices, more cells
+      {"meshes/bun_zipper_res2.ply", 4, true, false, -1},   // progressive 0..4, overlap auto (off here)
+      {"meshes/bun_zipper_res2.ply", 4, true, false, 1},    // progressive 0..4 with overlap
   };
   for (const Config& c : configs) {
     const std::string mesh = pprt_test::dataFile(c.mesh);
-    Measured m = measureBake(mesh, c.level, c.progressive, c.rgb);
+    Measured m = measureBake(mesh, c.level, c.progressive, c.rgb, c.overlap);
     if (m.ok == -1) {
       WARN("cannot reset the peak RSS (/proc/self/clear_refs): not measured");
       return;
@@ -143,12 +148,22 @@ TEST_CASE("the memory estimate is within 25% of the measured peak", "[memory]") 
     REQUIRE(m.ok == 1);
     const double used = double(m.peak - m.before);
     INFO(c.mesh << " level " << c.level << (c.progressive ? " progressive" : "") << (c.rgb ? " rgb" : "")
+                << (c.overlap == 1 ? " overlap" : "")
                 << ": estimate " << m.estimate / 1048576.0 << " MiB, measured peak increase " << used / 1048576.0
-                << " MiB (RSS before " << m.before / 1048576.0 << " MiB)");
+                << " MiB (RSS before " << m.before / 1048576.0 << " MiB), transport " << m.transport / 1048576.0
+                << " MiB");
     CHECK(m.reportPeak >= m.peak - (4 << 20));  // the report's peak is the process's
     CHECK(used > 0);
     CHECK(double(m.estimate) >= 0.75 * used);
     CHECK(double(m.estimate) <= 1.25 * used);
+    // What the bake adds to the process stays under twice the final transport, one-shot or
+    // progressive (issues 2 and 4). The process's fixed start-up (PoCL, LLVM, Embree: "RSS before")
+    // does not grow with the mesh and is not counted.
+    CHECK(used < 2.0 * double(m.transport));
+    WARN(c.mesh << " level " << c.level << (c.progressive ? " progressive" : "") << (c.rgb ? " rgb" : "")
+                << (c.overlap == 1 ? " overlap" : "")
+                << ": peak increase " << used / 1048576.0 << " MiB = " << used / double(m.transport)
+                << " x the transport");
   }
 }
 

@@ -90,10 +90,13 @@ TEST_CASE("overlap on or off and ray reuse on or off give the same result", "[pr
   o.level = 2;
   o.bounces = 2;
   o.progressive = true;
+  o.overlap = 1;  // forced on (auto is off on PoCL's CPU device)
   std::vector<float> base = readAll(*runBake(device(), scene(), o, {}).transport);
-  for (int variant = 0; variant < 2; ++variant) {
+  for (int variant = 0; variant < 3; ++variant) {
     BakeOptions p = o;
-    (variant == 0 ? p.overlap : p.reuseRays) = false;
+    if (variant == 0) p.overlap = 0;
+    if (variant == 1) p.reuseRays = false;
+    if (variant == 2) p.overlap = -1;
     std::vector<float> t = readAll(*runBake(device(), scene(), p, {}).transport);
     CHECK(std::memcmp(t.data(), base.data(), t.size() * sizeof(float)) == 0);
   }

@@ -5,6 +5,7 @@
 #include <chrono>
 #include <csignal>
 #include <cstdio>
+#include <cstring>
 #include <nlohmann/json.hpp>
 #include <sstream>
 
@@ -37,22 +38,33 @@ int Progress::callback(void* user, int level, const char* stage, double done, do
   double eta = fraction > 0.02 ? elapsed * (1.0 - fraction) / fraction : -1.0;
   char etaText[32] = "--";
   if (eta >= 0) std::snprintf(etaText, sizeof etaText, "%.1f s", eta);
+  // What the stage has done: rays while tracing, the deepest bounce while shading.
+  char detail[48] = "";
+  PPRTBakeProgress live{};
+  if (p->bake && pprtGetBakeProgress(p->bake, &live) == PPRT_ERROR_NONE) {
+    if (std::strcmp(stage, "trace") == 0)
+      std::snprintf(detail, sizeof detail, "%.2f M rays", double(live.raysTraced) / 1e6);
+    else if (std::strcmp(stage, "ir") == 0)
+      std::snprintf(detail, sizeof detail, "bounce %d/%d", live.bounce, live.bounceCap);
+  }
   if (p->tty) {
     int width = 30, filled = int(fraction * width + 0.5);
     std::string bar(size_t(filled), '#');
     bar.resize(size_t(width), '.');
-    std::fprintf(stderr, "\r  level %d  %-5s [%s] %5.1f%%  ETA %-8s", level, stage, bar.c_str(), 100.0 * fraction, etaText);
+    std::fprintf(stderr, "\r  level %d  %-5s [%s] %5.1f%%  %-14s ETA %-8s", level, stage, bar.c_str(), 100.0 * fraction,
+                 detail, etaText);
     std::fflush(stderr);
   } else if (fraction >= p->lastPrint + 0.25 || (fraction >= 1.0 && p->lastPrint < 1.0)) {
     // Plain lines for logs: at most every quarter of a stage.
-    std::fprintf(stderr, "  level %d %s %.0f%% (ETA %s)\n", level, stage, 100.0 * fraction, etaText);
+    std::fprintf(stderr, "  level %d %s %.0f%%%s%s (ETA %s)\n", level, stage, 100.0 * fraction, *detail ? ", " : "",
+                 detail, etaText);
     p->lastPrint = fraction;
   }
   return 1;
 }
 
 void Progress::finish() {
-  if (tty && !quiet) std::fprintf(stderr, "\r%70s\r", "");
+  if (tty && !quiet) std::fprintf(stderr, "\r%90s\r", "");
 }
 
 void EnvOptions::add(CLI::App* cmd, bool required) {

@@ -32,6 +32,7 @@ struct Progress {
   std::string stage;
   int level = -1;
   std::chrono::steady_clock::time_point stageStart;
+  PPRTBake bake = nullptr;  // for the live ray and bounce counts (pprtGetBakeProgress)
   static int callback(void* user, int level, const char* stage, double done, double total);
   void finish();
 };

@@ -1,6 +1,10 @@
 // pprt bake MESH -o T.pprt: one level, or every level 0..R with --progressive.
-#include <cstdio>
+#include <sys/resource.h>
+#include <sys/stat.h>
 #include <unistd.h>
+
+#include <chrono>
+#include <cstdio>
 
 #include "cli.h"
 
@@ -12,7 +16,7 @@ struct BakeArgs {
   std::string mesh, output, albedo, radianceOut = "radiance.ply", reportPath, device;
   int level = 4, bounces = 8, threads = 0;
   double threshold = 1e-3, maxMemoryGiB = 0;
-  bool progressive = false, noOverlap = false, quiet = false, resume = false;
+  bool progressive = false, overlap = false, noOverlap = false, quiet = false, resume = false;
   bool noSkipHorizon = false, noSkipGrey = false, noSkipUnoccluded = false, noAdaptive = false, noReuse = false;
   EnvOptions env;
 };
@@ -30,7 +34,9 @@ int onLevel(void* user, PPRTTransport transport, const PPRTLevelInfo* info) {
   pprtRetainTransport(transport);
   pprt::TransportRef t(transport);
   std::string path = levelPath(w->args->output, info->level);
-  pprt::check(pprtSaveTransport(transport, path.c_str()), w->dev->get());
+  // The last level is written once the bake returns, as T.pprt with the whole report, and T.L{R}.pprt
+  // becomes a second name of that file (runBake below).
+  if (info->level != w->args->level) pprt::check(pprtSaveTransport(transport, path.c_str()), w->dev->get());
   if (!w->args->quiet)
     std::printf("level %d (%d cells) published at %.1f ms: %lld rays traced, %lld reused, %d bounces -> %s\n",
                 info->level, info->cells, info->publishedMs, (long long)info->raysTraced, (long long)info->raysReused,
@@ -40,11 +46,18 @@ int onLevel(void* user, PPRTTransport transport, const PPRTLevelInfo* info) {
   return interrupted ? 0 : 1;
 }
 
+double msSince(std::chrono::steady_clock::time_point t0) {
+  return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+}
+
 int runBake(BakeArgs& a) {
+  using Clock = std::chrono::steady_clock;
   pprt::DeviceRef dev = pprt::newDevice(a.device.empty() ? nullptr : ("device=" + a.device).c_str());
   pprt::EnvironmentRef env;
   if (!a.env.spec.empty()) env = a.env.open(dev);  // fail early on a bad environment
+  const Clock::time_point loadStart = Clock::now();
   pprt::SceneRef scene = pprt::loadScene(dev, a.mesh);
+  const double loadMs = msSince(loadStart);
   if (!a.albedo.empty()) {
     std::vector<float> rgb = parseTriple(a.albedo, "--albedo");
     pprt::check(pprtSetSceneAlbedo(scene.get(), rgb[0], rgb[1], rgb[2]), dev.get());
@@ -57,7 +70,7 @@ int runBake(BakeArgs& a) {
   setInt("bounces", a.bounces);
   setInt("threads", a.threads);
   setInt("progressive", a.progressive);
-  setInt("overlap", !a.noOverlap);
+  setInt("overlap", a.noOverlap ? 0 : (a.overlap ? 1 : -1));
   setInt("skip_horizon", !a.noSkipHorizon);
   setInt("skip_grey", !a.noSkipGrey);
   setInt("skip_unoccluded", !a.noSkipUnoccluded);
@@ -73,20 +86,48 @@ int runBake(BakeArgs& a) {
   Progress progress;
   progress.quiet = a.quiet;
   progress.tty = isatty(2);
+  progress.bake = bake.get();
   pprt::check(pprtSetBakeProgressCallback(bake.get(), &Progress::callback, &progress), dev.get());
   LevelWriter writer{&a, &dev, &env, &progress};
   if (a.progressive) pprt::check(pprtSetBakeLevelCallback(bake.get(), &onLevel, &writer), dev.get());
+  const Clock::time_point bakeStart = Clock::now();
   pprt::check(pprtCommitBake(bake.get()), dev.get());
   PPRTTransport out = nullptr;
   pprt::check(pprtExecuteBake(bake.get(), &out), dev.get());
   pprt::TransportRef transport(out);
+  const double bakeMs = msSince(bakeStart);
   progress.finish();
+  const Clock::time_point saveStart = Clock::now();
   pprt::check(pprtSaveTransport(transport.get(), a.output.c_str()), dev.get());
+  if (a.progressive) {
+    // T.L{R}.pprt is the same transport: a second name for the file (a hard link, renamed into
+    // place atomically) rather than a second save; a copy where links are not possible.
+    const std::string last = levelPath(a.output, a.level), tmp = last + ".link." + std::to_string(::getpid());
+    bool linked = ::link(a.output.c_str(), tmp.c_str()) == 0;
+    if (linked && std::rename(tmp.c_str(), last.c_str()) != 0) {
+      ::unlink(tmp.c_str());
+      linked = false;
+    }
+    if (!linked) pprt::check(pprtSaveTransport(transport.get(), last.c_str()), dev.get());
+  }
+  const double saveMs = msSince(saveStart);
   const char* report = nullptr;
   pprt::check(pprtGetBakeReport(bake.get(), &report), dev.get());
   if (!a.quiet) {
     printBakeReport(report);
-    std::printf("wrote %s\n", a.output.c_str());
+    struct stat st {};
+    const double fileMiB = ::stat(a.output.c_str(), &st) == 0 ? double(st.st_size) / 1048576.0 : 0.0;
+    const double transportMiB = 4.0 * double(pprt::transportInt(transport, "channels", dev.get())) *
+                                double(pprt::transportInt(transport, "vertices", dev.get())) *
+                                double(pprt::transportInt(transport, "cells", dev.get())) / 1048576.0;
+    struct rusage ru {};
+    getrusage(RUSAGE_SELF, &ru);
+    const double peakMiB = double(ru.ru_maxrss) / 1024.0;  // KiB on Linux
+    std::printf("wrote %s: %.1f MiB (%.2fx smaller than the %.1f MiB transport)\n", a.output.c_str(), fileMiB,
+                fileMiB > 0 ? transportMiB / fileMiB : 0.0, transportMiB);
+    std::printf("mesh load %.1f ms | bake %.1f ms + save %.1f ms = loaded mesh to written transport %.1f ms | "
+                "process peak RSS %.1f MiB = %.2fx the transport\n",
+                loadMs, bakeMs, saveMs, bakeMs + saveMs, peakMiB, transportMiB > 0 ? peakMiB / transportMiB : 0.0);
   }
   if (!a.reportPath.empty()) {
     FILE* f = std::fopen(a.reportPath.c_str(), "w");
@@ -113,7 +154,9 @@ void addBakeCommand(CLI::App& app, std::function<int()>& run) {
   cmd->add_option("--max-memory", a.maxMemoryGiB, "memory budget in GiB (0 = 80% of RAM)")->capture_default_str();
   cmd->add_option("--device", a.device, "OpenCL device (index or name substring; default $PPRT_DEVICE or PoCL CPU)");
   cmd->add_flag("--progressive", a.progressive, "compute and publish every level 0..R (T.L{r}.pprt)");
-  cmd->add_flag("--no-overlap", a.noOverlap, "progressive: do not trace level r+1 while IR of level r runs");
+  cmd->add_flag("--overlap", a.overlap,
+                "progressive: trace level r+1 while IR of level r runs (default: only when the OpenCL device is not the CPU)");
+  cmd->add_flag("--no-overlap", a.noOverlap, "progressive: never trace level r+1 while IR of level r runs");
   cmd->add_flag("--resume", a.resume, "progressive: continue a killed bake after its last completed level");
   a.env.add(cmd, false);
   cmd->add_option("--radiance-out", a.radianceOut, "with --env: radiance PLY (per level: radiance.L{r}.ply)")->capture_default_str();

@@ -134,7 +134,8 @@ PPRT_API PPRTError pprtReleaseBake(PPRTBake bake);
 /* Integer options (CLI flag = name with '-'):
  *   level (4): final level r, 6*4^r cells;  bounces (8): IR bounce cap;
  *   progressive (0): compute every level 0..level and publish each;
- *   overlap (1): trace level r+1 while the device runs IR of level r (progressive only);
+ *   overlap (-1): trace level r+1 while the device runs IR of level r (progressive only);
+ *     1 on, 0 off, -1 auto = on unless the OpenCL device is the CPU the rays are traced on;
  *   skip_horizon (1), skip_grey (1), skip_unoccluded (1), adaptive (1), reuse_rays (1):
  *     switch the skips off for measurement;
  *   threads (0): ray-tracing threads, 0 = the device's setting;
@@ -152,6 +153,15 @@ PPRT_API PPRTError pprtSetBakeProgressCallback(PPRTBake bake, PPRTProgressCallba
 PPRT_API PPRTError pprtCommitBake(PPRTBake bake);
 /* Runs the bake; *transport receives the final level (one new reference). */
 PPRT_API PPRTError pprtExecuteBake(PPRTBake bake, PPRTTransport* transport);
+/* Live counters of a running bake: rays traced so far in the level being traced, and the deepest IR
+ * bounce reached so far in the level being shaded (of the cap). Safe to call from the progress
+ * callback or any other thread while pprtExecuteBake runs; after it, they hold the last level's. */
+typedef struct PPRTBakeProgress {
+  int64_t raysTraced;
+  int bounce;
+  int bounceCap;
+} PPRTBakeProgress;
+PPRT_API PPRTError pprtGetBakeProgress(PPRTBake bake, PPRTBakeProgress* progress);
 /* A JSON report of the last execution (rays, occlusion, bounces, energies, timings, memory, skips).
  * Valid until the next execute or release. */
 PPRT_API PPRTError pprtGetBakeReport(PPRTBake bake, const char** json);

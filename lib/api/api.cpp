@@ -375,7 +375,10 @@ PPRTError pprtSetBakeInt(PPRTBake bake, const char* name, int64_t value) {
     if (value < 0 || value > 1024) fail(PPRT_ERROR_INVALID_ARGUMENT, "threads must be in 0..1024");
     o.threads = int(value);
   } else if (n == "progressive") boolean(o.progressive);
-  else if (n == "overlap") boolean(o.overlap);
+  else if (n == "overlap") {
+    if (value < -1 || value > 1) fail(PPRT_ERROR_INVALID_ARGUMENT, "overlap must be -1 (auto), 0 or 1");
+    o.overlap = int(value);
+  }
   else if (n == "skip_horizon") boolean(o.skipHorizon);
   else if (n == "skip_grey") boolean(o.skipGrey);
   else if (n == "skip_unoccluded") boolean(o.skipUnoccluded);
@@ -468,9 +471,23 @@ PPRTError pprtExecuteBake(PPRTBake bake, PPRTTransport* transport) {
       return bake->progressCallback(bake->progressUser, level, stage, done, total) != 0;
     };
   }
+  cb.live = &bake->live;
+  bake->live.raysTraced = 0;
+  bake->live.bounce = 0;
+  bake->live.bounceCap = bake->options.bounces;
   BakeResult result = runBake(device->device, bake->scene->scene, bake->options, cb);
   bake->report = result.reportJson;
   *transport = wrapTransport(device, result.transport);
+  PPRT_CATCH
+}
+
+PPRTError pprtGetBakeProgress(PPRTBake bake, PPRTBakeProgress* progress) {
+  PPRT_TRY(deviceOf(bake))
+  PPRT_CHECK_NULL(bake, "bake");
+  PPRT_CHECK_NULL(progress, "progress (out)");
+  progress->raysTraced = bake->live.raysTraced.load();
+  progress->bounce = bake->live.bounce.load();
+  progress->bounceCap = bake->live.bounceCap.load();
   PPRT_CATCH
 }
 

@@ -45,6 +45,7 @@ struct PPRTBakeImpl : PPRTRefCounted {
   PPRTProgressCallback progressCallback = nullptr;
   void* progressUser = nullptr;
   std::string report;
+  pprt::BakeLive live;
   ~PPRTBakeImpl() override;
 };
 

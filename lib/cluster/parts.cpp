@@ -113,48 +113,12 @@ Visibility assembleVisibility(std::vector<VisPart>& parts, size_t nv, int level)
   vis.level = level;
   vis.cells = cellCount(level);
   vis.wordsPerRow = uint32_t((vis.cells + 31) / 32);
-  size_t entries = 0, straddle = 0, rows = 0, nnz = 0;
-  for (const VisPart& p : parts) {
+  for (const VisPart& p : parts)
     if (p.wordsPerRow != vis.wordsPerRow) fail(PPRT_ERROR_INVALID_ARGUMENT, "visibility part of another level");
-    entries += p.entries.size();
-    straddle += p.straddleCells.size();
-    rows += p.A.rows();
-    nnz += p.A.nnz();
-  }
-  if (nnz >= 0xffffffffull) fail(PPRT_ERROR_OUT_OF_MEMORY, "IR operator exceeds 2^32 non-zeros; use a lower level");
-  vis.rowStart.assign(nv + 1, 0);
-  vis.straddleStart.assign(nv + 1, 0);
-  vis.entries.reserve(entries);
-  vis.straddleCells.reserve(straddle);
-  vis.occludedMask.reserve(nv * vis.wordsPerRow);
-  vis.A.rowVertex.reserve(rows);
-  vis.A.rowPtr.reserve(rows + 1);
-  vis.A.cols.reserve(nnz);
-  vis.A.vals.reserve(nnz);
-  size_t v = 0;
-  for (VisPart& p : parts) {
-    for (size_t i = 0; i < p.entryCount.size(); ++i, ++v) {
-      vis.rowStart[v + 1] = vis.rowStart[v] + p.entryCount[i];
-      vis.straddleStart[v + 1] = vis.straddleStart[v] + p.straddleCount[i];
-    }
-    vis.entries.insert(vis.entries.end(), p.entries.begin(), p.entries.end());
-    vis.straddleCells.insert(vis.straddleCells.end(), p.straddleCells.begin(), p.straddleCells.end());
-    vis.occludedMask.insert(vis.occludedMask.end(), p.mask.begin(), p.mask.end());
-    uint32_t base = uint32_t(vis.A.cols.size());
-    vis.A.rowVertex.insert(vis.A.rowVertex.end(), p.A.rowVertex.begin(), p.A.rowVertex.end());
-    for (size_t r = 1; r < p.A.rowPtr.size(); ++r) vis.A.rowPtr.push_back(base + p.A.rowPtr[r]);
-    vis.A.cols.insert(vis.A.cols.end(), p.A.cols.begin(), p.A.cols.end());
-    vis.A.vals.insert(vis.A.vals.end(), p.A.vals.begin(), p.A.vals.end());
-    vis.A.nnzBeforeMerge += p.A.nnzBeforeMerge;
-    vis.raysTraced += p.raysTraced;
-    vis.raysReused += p.raysReused;
-    vis.cellsBelowHorizon += p.cellsBelowHorizon;
-    vis.occludedRays += p.occludedRays;
-    vis.backFaceHits += p.backFaceHits;
-    p = VisPart();  // free as we go: the parts and the whole would double the peak
-  }
-  for (size_t i = 0; i < nv; ++i)
-    if (vis.rowStart[i + 1] > vis.rowStart[i]) ++vis.rowsWithOcclusion;
+  joinBlocks(vis, nv, parts.size(), [&parts](size_t i) -> VisibilityBlock& { return parts[i]; });
+  if (vis.occludedMask.size() != nv * vis.wordsPerRow)
+    fail(PPRT_ERROR_INVALID_ARGUMENT, "visibility parts without their occlusion masks");
+  parts.clear();
   vis.mergeMs = timer.ms();
   return vis;
 }

@@ -19,16 +19,10 @@
 namespace pprt::cluster {
 
 // The rows of one level's visibility over vertices [begin, end).
-struct VisPart {
+// The mask is always carried: (end - begin) * wordsPerRow words.
+struct VisPart : VisibilityBlock {
   uint64_t begin = 0, end = 0;
   uint32_t wordsPerRow = 0;
-  std::vector<uint32_t> entryCount;     // per vertex of the range
-  std::vector<OccludedEntry> entries;
-  std::vector<uint32_t> straddleCount;  // per vertex of the range
-  std::vector<uint32_t> straddleCells;
-  std::vector<uint32_t> mask;           // (end - begin) * wordsPerRow
-  SparseRows A;                         // rows of the range, rowPtr from 0
-  int64_t raysTraced = 0, raysReused = 0, cellsBelowHorizon = 0, occludedRays = 0, backFaceHits = 0;
 };
 
 VisPart extractPart(const Visibility& vis, uint64_t begin, uint64_t end);

@@ -1,5 +1,9 @@
 #include "core/sysinfo.h"
 
+#if defined(__GLIBC__)
+#include <malloc.h>
+#endif
+
 #include <sched.h>
 #include <unistd.h>
 
@@ -31,6 +35,12 @@ int64_t currentRssBytes() { return statusField("VmRSS"); }
 int64_t physicalMemoryBytes() {
   long pages = sysconf(_SC_PHYS_PAGES), size = sysconf(_SC_PAGE_SIZE);
   return pages > 0 && size > 0 ? int64_t(pages) * size : int64_t(8) << 30;
+}
+
+void releaseFreedMemory() {
+#if defined(__GLIBC__)
+  malloc_trim(0);
+#endif
 }
 
 int hardwareThreads() {

@@ -9,6 +9,9 @@ int64_t peakRssBytes();         // VmHWM of this process
 int64_t currentRssBytes();      // VmRSS of this process
 int64_t physicalMemoryBytes();
 int hardwareThreads();          // cores this process may use (affinity-aware)
+// Hands freed heap pages back to the system (glibc keeps them otherwise, and a bake's big
+// temporaries would count against the next stage's peak).
+void releaseFreedMemory();
 
 class Timer {
 public:

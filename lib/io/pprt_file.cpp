@@ -32,6 +32,9 @@ constexpr uint64_t kMaxBlockBytes = 64ull << 20;
 constexpr uint64_t kBlockHeaderBytes = 24;    // tag, raw, compressed, CRC
 constexpr uint64_t kMinZlibStream = 8;        // 2-byte header, 1-byte empty block (padded), Adler-32
 constexpr uint32_t kMaxLevel = 14;            // 6 * 4^14 cells still fit the u32 cell count
+// dtype 0: float32, blocks hold the floats as they are. dtype 1 (written): transport blocks hold
+// them byte-planed (see deflatePlanes); other sections as in dtype 0.
+constexpr uint32_t kDtypeFloat32 = 0, kDtypeFloat32Planes = 1;
 // Deflate cannot expand more than ~1032:1, so a block of c compressed bytes holds at most this.
 uint64_t maxInflated(uint64_t compressed) { return compressed * 1032 + 1024; }
 
@@ -162,6 +165,61 @@ void validateShape(const std::string& path, const TransportFile& t) {
                         " (" + std::to_string(t.vertexCount) + " vertices)");
 }
 
+// Byte planes of n bytes of little-endian floats: plane b holds byte b of every float (a tail of
+// n % 4 bytes follows as it is). The inverse is unplane.
+void plane(const unsigned char* src, size_t n, unsigned char* dst) {
+  const size_t q = n / 4;
+  for (size_t i = 0; i < q; ++i) {
+    uint32_t w;
+    std::memcpy(&w, src + 4 * i, 4);
+    if (kBigEndianHost) w = __builtin_bswap32(w);
+    dst[i] = uint8_t(w);
+    dst[q + i] = uint8_t(w >> 8);
+    dst[2 * q + i] = uint8_t(w >> 16);
+    dst[3 * q + i] = uint8_t(w >> 24);
+  }
+  std::memcpy(dst + 4 * q, src + 4 * q, n - 4 * q);
+}
+
+void unplane(const unsigned char* src, size_t n, unsigned char* dst) {
+  const size_t q = n / 4;
+  for (size_t i = 0; i < q; ++i) {
+    dst[4 * i] = src[i];
+    dst[4 * i + 1] = src[q + i];
+    dst[4 * i + 2] = src[2 * q + i];
+    dst[4 * i + 3] = src[3 * q + i];
+  }
+  std::memcpy(dst + 4 * q, src + 4 * q, n - 4 * q);
+}
+
+// One zlib stream for a byte-planed transport block. The three low planes (mantissa bits) are
+// close to noise: deflate finds ~12% in them at ~120 MB/s, so they go into stored blocks at memcpy
+// speed. The top plane (sign, exponent) shrinks ~3.6x with run-length deflate. The file ends up as
+// small as level-1 deflate of the plain floats, written ~8x faster. Returns a zlib status.
+int deflatePlanes(const unsigned char* planes, size_t n, unsigned char* out, size_t outBytes, uLongf* written) {
+  z_stream z{};
+  int rc = deflateInit2(&z, 0, Z_DEFLATED, 15, 8, Z_DEFAULT_STRATEGY);
+  if (rc != Z_OK) return rc;
+  const size_t low = 3 * (n / 4);
+  z.next_in = const_cast<unsigned char*>(planes);
+  z.avail_in = uInt(low);
+  z.next_out = out;
+  z.avail_out = uInt(outBytes);
+  rc = deflate(&z, Z_NO_FLUSH);
+  if (rc == Z_OK && z.avail_in == 0) rc = deflateParams(&z, 1, Z_RLE);
+  if (rc == Z_OK && z.avail_in == 0) {
+    z.next_in = const_cast<unsigned char*>(planes + low);
+    z.avail_in = uInt(n - low);
+    rc = deflate(&z, Z_FINISH);
+    rc = rc == Z_STREAM_END ? Z_OK : Z_BUF_ERROR;
+  } else if (rc == Z_OK) {
+    rc = Z_BUF_ERROR;
+  }
+  *written = uLongf(z.total_out);
+  deflateEnd(&z);
+  return rc;
+}
+
 // Inflates exactly `compressed` bytes into exactly `raw` bytes. Done with z_stream rather than
 // uncompress() to tell zlib's own checksum failure (reported as ours: the data is corrupt) from a
 // malformed stream, and to notice stray bytes after the stream.
@@ -244,7 +302,7 @@ void writeTransportFile(const std::string& path, const TransportFile& file) {
   unsigned char header[kHeaderBytes];
   std::memcpy(header, kMagic, 8);
   const uint32_t fields[10] = {kVersion,     kHeaderBytes, file.vertexCount, file.level, file.cellCount, file.channels,
-                               0 /* dtype float32 */, file.bounces, uint32_t(triangleCount), uint32_t(blocks)};
+                               kDtypeFloat32Planes, file.bounces, uint32_t(triangleCount), uint32_t(blocks)};
   for (int k = 0; k < 10; ++k) putU32(header + 8 + 4 * k, fields[k]);
   putU32(header + kHeaderBytes - 4, crc(header, kHeaderBytes - 4));
 
@@ -273,16 +331,38 @@ void writeTransportFile(const std::string& path, const TransportFile& file) {
       auto compressOne = [&](size_t k) {
         const BlockJob& job = jobs[first + k];
         const unsigned char* src = job.section->data + job.offset;
-        if (kBigEndianHost && job.section->tag != kTagReport) {
-          swapped[k].assign(src, src + job.raw);
-          swap4(swapped[k].data(), job.raw);
-          src = swapped[k].data();
-        }
         packed[k].resize(static_cast<size_t>(compressBound(uLong(job.raw))));
         packedBytes[k] = uLongf(packed[k].size());
-        // Level 1: transport data is bulky and barely compressible beyond that; speed wins.
-        rcs[k] = compress2(packed[k].data(), &packedBytes[k], src, uLong(job.raw), 1);
-        crcs[k] = crc(src, job.raw);
+        if (job.section->tag == kTagTransport) {
+          // plane() also puts the bytes in little-endian order.
+          swapped[k].resize(job.raw);
+          plane(src, job.raw, swapped[k].data());
+          // Small blocks (where the extra stored-block headers could overrun compressBound, the
+          // reader's limit) and the unlikely overrun take plain level-1 deflate of the planes.
+          rcs[k] = job.raw >= (size_t(1) << 20)
+                       ? deflatePlanes(swapped[k].data(), job.raw, packed[k].data(), packed[k].size(), &packedBytes[k])
+                       : Z_BUF_ERROR;
+          if (rcs[k] == Z_BUF_ERROR) {
+            packedBytes[k] = uLongf(packed[k].size());
+            rcs[k] = compress2(packed[k].data(), &packedBytes[k], swapped[k].data(), uLong(job.raw), 1);
+          }
+          // The CRC is of the little-endian floats, as in dtype 0.
+          if (kBigEndianHost) {
+            std::vector<unsigned char> le(src, src + job.raw);
+            swap4(le.data(), job.raw);
+            crcs[k] = crc(le.data(), job.raw);
+          } else {
+            crcs[k] = crc(src, job.raw);
+          }
+        } else {
+          if (kBigEndianHost && job.section->tag != kTagReport) {
+            swapped[k].assign(src, src + job.raw);
+            swap4(swapped[k].data(), job.raw);
+            src = swapped[k].data();
+          }
+          rcs[k] = compress2(packed[k].data(), &packedBytes[k], src, uLong(job.raw), 1);
+          crcs[k] = crc(src, job.raw);
+        }
       };
       std::vector<std::thread> pool;
       for (size_t k = 1; k < n; ++k) pool.emplace_back(compressOne, k);
@@ -354,7 +434,8 @@ TransportFile readTransportFile(const std::string& path) {
   const uint64_t triangleCount = getU32(header + 40);
   const uint64_t blockCount = getU32(header + 44);
   // A header whose CRC matches was written this way; these catch a writer bug, not bit rot.
-  if (dtype != 0) ioFail(path, "unsupported dtype " + std::to_string(dtype) + " (this build reads 0 = float32)");
+  if (dtype != kDtypeFloat32 && dtype != kDtypeFloat32Planes)
+    ioFail(path, "unsupported dtype " + std::to_string(dtype) + " (this build reads 0 and 1 = float32, plain or byte-planed)");
   if (t.channels != 1 && t.channels != 3) ioFail(path, "bad header (channels " + std::to_string(t.channels) + ")");
   if (t.level > kMaxLevel || t.cellCount != 6u << (2 * t.level))
     ioFail(path, "bad header (level " + std::to_string(t.level) + " with " + std::to_string(t.cellCount) + " cells)");
@@ -386,7 +467,7 @@ TransportFile readTransportFile(const std::string& path) {
       {kTagReport, "report", nullptr, std::numeric_limits<uint64_t>::max()},  // any size; grows per block
   };
 
-  std::vector<unsigned char> packed;
+  std::vector<unsigned char> packed, planes;
   for (uint64_t b = 0; b < blockCount; ++b) {
     const std::string block = "block " + std::to_string(b);
     unsigned char bh[kBlockHeaderBytes];
@@ -416,7 +497,13 @@ TransportFile readTransportFile(const std::string& path) {
     } else {
       dst = s->data + s->filled;
     }
-    inflateBlock(path, name, packed.data(), compressed, dst, raw);
+    if (dtype == kDtypeFloat32Planes && s->tag == kTagTransport) {
+      planes.resize(size_t(raw));
+      inflateBlock(path, name, packed.data(), compressed, planes.data(), raw);
+      unplane(planes.data(), size_t(raw), dst);
+    } else {
+      inflateBlock(path, name, packed.data(), compressed, dst, raw);
+    }
     if (crc(dst, size_t(raw)) != sum) ioFail(path, name + " checksum mismatch");
     if (kBigEndianHost && s->tag != kTagReport) swap4(dst, size_t(raw));
     s->filled += raw;

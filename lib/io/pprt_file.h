@@ -26,7 +26,8 @@ struct TransportFile {
 };
 
 // Format: header {magic "PPRT\0\r\n\x1a", u32 version = 1, u32 header bytes, vertexCount, level,
-// cellCount, channels, dtype (0 = float32), bounces, triangleCount, block count, header CRC32}, then
+// cellCount, channels, dtype (0 = float32; 1 = float32 with transport blocks byte-planed: byte b of
+// every float, b = 0..3, then a tail), bounces, triangleCount, block count, header CRC32}, then
 // blocks {u32 tag, u64 raw bytes, u64 compressed bytes, u32 CRC32 of raw data, zlib data}. Big
 // sections are split into blocks of at most 64 MiB raw. All integers little-endian.
 void writeTransportFile(const std::string& path, const TransportFile& file);

@@ -53,7 +53,9 @@ void writeCheckpoint(const std::string& path, const Visibility& vis, uint64_t fi
                 vis.entries.size() * sizeof(OccludedEntry));
   uLongf bound = compressBound(uLong(raw.size()));
   std::vector<unsigned char> packed(bound);
-  if (compress2(packed.data(), &bound, raw.data(), uLong(raw.size()), 1) != Z_OK)
+  // Stored (level 0): a checkpoint lives only until the bake completes, and deflating I (tens of
+  // MiB) would take the cores from the next level's trace for longer than the write takes.
+  if (compress2(packed.data(), &bound, raw.data(), uLong(raw.size()), 0) != Z_OK)
     fail(PPRT_ERROR_IO, path + ": checkpoint compression failed");
   Header h{};
   std::memcpy(h.magic, kMagic, 8);

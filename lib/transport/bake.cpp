@@ -114,9 +114,12 @@ int64_t estimateBakeBytes(const SceneData& scene, const BakeOptions& o, double o
   // I = 16 B per occluded ray (OccludedEntry); M = the occlusion mask (V x ceil(cells/32) words);
   // S = horizon-straddling cell lists; A = the merged IR operator (cols + vals, 8 B per non-zero,
   // plus rows); C = the IR chunk buffers (3 x channels x V x 64 floats) and energy buffers.
-  // Tracing holds the per-block results and the merged copy (~1.5 x (I + A + S) at the end); shading
-  // holds T + C + M + S + A (the last level's I is released first). A progressive bake also holds
-  // the previous level's transport, and with overlap traces level r+1 while level r is shaded.
+  // Tracing holds the per-block results, then the merged copy (the join hands blocks back as it
+  // copies them: ~1.15 x (I + A + S) at its peak); DS holds T + M + S + A, then M and S are
+  // released and IR holds T + C + A (the last level's I is released before T is allocated; earlier
+  // levels keep theirs for the next level's reuse, and drop A after IR). A progressive bake also
+  // holds the previous level's transport while it traces, and with overlap traces level r+1 while
+  // level r is shaded.
   if (o.level < 0 || o.level > kMaxLevel)
     fail(PPRT_ERROR_INVALID_ARGUMENT, "level must be in 0.." + std::to_string(kMaxLevel));
   const double nv = double(scene.vertexCount());
@@ -172,9 +175,9 @@ int64_t estimateBakeBytes(const SceneData& scene, const BakeOptions& o, double o
   const int threads = std::max(1, o.threads > 0 ? o.threads : hardwareThreads());
   const double fixed = 160 * double(scene.triangleCount()) + 40 * nv + threads * cellsR * (16 + 4 + 24 * f) + (2 << 20);
 
-  auto tracing = [](const Level& L) { return L.M + 1.5 * (L.I + L.A + L.S); };
-  auto heldVisibility = [](const Level& L) { return L.I + L.M + L.S + L.A; };
-  auto shadingLast = [](const Level& L) { return L.T + L.C + L.M + L.S + L.A; };
+  auto tracing = [](const Level& L) { return L.M + 1.15 * (L.I + L.A + L.S); };
+  auto heldVisibility = [](const Level& L) { return L.I; };  // after its level: I only (M, S, A released)
+  auto shadingLast = [](const Level& L) { return L.T + L.A + std::max(L.M + L.S, L.C); };
   double peak = 0, tables = 0;
   if (!o.progressive || o.level == 0) {
     Level L = level(o.level);
@@ -188,14 +191,13 @@ int64_t estimateBakeBytes(const SceneData& scene, const BakeOptions& o, double o
       // Tracing level r: level r-1's visibility (its rays are reused), its transport and, with
       // overlap, its shading and the transport of level r-2.
       double t = tracing(L) + heldVisibility(prev) + prev.T;
-      if (o.overlap && r > 0) t += prev.C + prev.T / 4;
+      if (o.overlap != 0 && r > 0) t += prev.C + prev.T / 4;
       peak = std::max(peak, t);
       if (r == o.level) {
-        // The last level: its own I released; the previous transport and the freed blocks of the
-        // trace (not returned to the system by malloc) are still held.
-        peak = std::max(peak, shadingLast(L) + prev.T + 0.25 * (L.I + L.A));
+        // The last level: its own I and the previous transport released before it is shaded.
+        peak = std::max(peak, shadingLast(L));
       } else {
-        peak = std::max(peak, L.T + L.C + heldVisibility(L) + prev.T);
+        peak = std::max(peak, shadingLast(L) + L.I);
       }
       prev = L;
     }
@@ -210,6 +212,13 @@ namespace {
 std::shared_ptr<Transport> shadeVisibility(const std::shared_ptr<ClDevice>& dev, const SceneData& scene, const Visibility& vis,
                                       const BakeOptions& o, uint32_t channels, LevelReport& rep,
                                       const BakeCallbacks& cb) {
+  std::shared_ptr<Transport> t = shadeDirect(dev, scene, vis, channels, rep);
+  addInterreflections(dev, scene, vis.A, vis.level, o, channels, *t, rep, cb);
+  return t;
+}
+
+std::shared_ptr<Transport> shadeDirect(const std::shared_ptr<ClDevice>& dev, const SceneData& scene, const Visibility& vis,
+                                       uint32_t channels, LevelReport& rep) {
   const CellLevel& cl = cellLevel(vis.level);
   const uint32_t nv = uint32_t(scene.vertexCount());
   const uint32_t cells = uint32_t(cl.count);
@@ -244,7 +253,20 @@ std::shared_ptr<Transport> shadeVisibility(const std::shared_ptr<ClDevice>& dev,
   if (nv > 0) checkCL(clEnqueueNDRangeKernel(q, kh, 1, nullptr, &gh, &lh, 0, nullptr, nullptr), "pprt_ds_horizon");
   checkCL(clFinish(q), "clFinish (DS)");
   rep.dsMs = ds.ms();
+  return t;
+}
 
+void addInterreflections(const std::shared_ptr<ClDevice>& dev, const SceneData& scene, const SparseRows& visA, int level,
+                         const BakeOptions& o, uint32_t channels, Transport& transport, LevelReport& rep,
+                         const BakeCallbacks& cb) {
+  const uint32_t nv = uint32_t(scene.vertexCount());
+  const uint32_t cells = transport.cells;
+  Transport* t = &transport;
+  std::lock_guard<std::mutex> g(dev->lock());
+  cl_command_queue q = dev->queue();
+  cl_context ctx = dev->context();
+  ClBuffer bAlbedo;
+  cl_mem albedo = inputBuffer(ctx, scene.albedo, bAlbedo);
   Timer ir;
   // With the skip switched off (for measurement), every vertex is an IR row, occluded or not, and
   // IR runs even when nothing is occluded.
@@ -253,16 +275,16 @@ std::shared_ptr<Transport> shadeVisibility(const std::shared_ptr<ClDevice>& dev,
     size_t r = 0;
     for (uint32_t v = 0; v < nv; ++v) {
       allRows.rowVertex.push_back(v);
-      if (r < vis.A.rows() && vis.A.rowVertex[r] == v) {
-        allRows.cols.insert(allRows.cols.end(), vis.A.cols.begin() + vis.A.rowPtr[r], vis.A.cols.begin() + vis.A.rowPtr[r + 1]);
-        allRows.vals.insert(allRows.vals.end(), vis.A.vals.begin() + vis.A.rowPtr[r], vis.A.vals.begin() + vis.A.rowPtr[r + 1]);
+      if (r < visA.rows() && visA.rowVertex[r] == v) {
+        allRows.cols.insert(allRows.cols.end(), visA.cols.begin() + visA.rowPtr[r], visA.cols.begin() + visA.rowPtr[r + 1]);
+        allRows.vals.insert(allRows.vals.end(), visA.vals.begin() + visA.rowPtr[r], visA.vals.begin() + visA.rowPtr[r + 1]);
         ++r;
       }
       allRows.rowPtr.push_back(uint32_t(allRows.cols.size()));
     }
-    allRows.nnzBeforeMerge = vis.A.nnzBeforeMerge;
+    allRows.nnzBeforeMerge = visA.nnzBeforeMerge;
   }
-  const SparseRows& A = o.skipUnoccluded ? vis.A : allRows;
+  const SparseRows& A = o.skipUnoccluded ? visA : allRows;
   rep.irRows = int64_t(A.rows());
   rep.nnz = int64_t(A.nnz());
   rep.nnzBeforeMerge = A.nnzBeforeMerge;
@@ -272,7 +294,7 @@ std::shared_ptr<Transport> shadeVisibility(const std::shared_ptr<ClDevice>& dev,
     rep.irSkipped = true;
     rep.bouncesRun = 0;
     rep.irMs = ir.ms();
-    return t;
+    return;
   }
   ClBuffer bRowPtr, bCols, bVals, bRowVertex;
   cl_mem rowPtr = inputBuffer(ctx, A.rowPtr, bRowPtr);
@@ -298,6 +320,10 @@ std::shared_ptr<Transport> shadeVisibility(const std::shared_ptr<ClDevice>& dev,
     return s;
   };
   rep.bounceEnergy.assign(size_t(o.bounces) + 1, 0.0);
+  if (cb.live) {
+    cb.live->bounce = 0;
+    cb.live->bounceCap = o.bounces;
+  }
   const uint32_t nchunks = (cells + kIrWidth - 1) / kIrWidth;
   for (uint32_t c = 0; c < nchunks; ++c) {
     const uint32_t start = c * kIrWidth, width = std::min<uint32_t>(kIrWidth, cells - start);
@@ -332,6 +358,7 @@ std::shared_ptr<Transport> shadeVisibility(const std::shared_ptr<ClDevice>& dev,
       double eb = sumFloats(hostEnergy, size_t(channels) * rows);
       rep.bounceEnergy[size_t(b)] += eb;
       rep.bouncesRun = std::max(rep.bouncesRun, b);
+      if (cb.live) cb.live->bounce = rep.bouncesRun;
       total += eb;
       // Adaptive stop per chunk: the bounce added less than threshold of this chunk's energy.
       if (o.adaptive && eb <= o.threshold * total) break;
@@ -339,13 +366,12 @@ std::shared_ptr<Transport> shadeVisibility(const std::shared_ptr<ClDevice>& dev,
       prev = cur;
       cur = next;
     }
-    if (cb.onProgress && !cb.onProgress(vis.level, "ir", double(c + 1), double(nchunks)))
+    if (cb.onProgress && !cb.onProgress(level, "ir", double(c + 1), double(nchunks)))
       fail(PPRT_ERROR_CANCELLED, "bake cancelled during IR");
   }
   checkCL(clFinish(q), "clFinish (IR)");
   rep.bounceEnergy.resize(size_t(rep.bouncesRun) + 1);
   rep.irMs = ir.ms();
-  return t;
 }
 
 namespace {
@@ -408,7 +434,10 @@ BakeResult runBake(const std::shared_ptr<ClDevice>& dev, const std::shared_ptr<c
   if (o.bounces < 0) fail(PPRT_ERROR_INVALID_ARGUMENT, "bounces must be >= 0");
   if (!(o.threshold >= 0)) fail(PPRT_ERROR_INVALID_ARGUMENT, "threshold must be >= 0");
   double budget = o.maxMemory > 0 ? o.maxMemory : 0.8 * double(physicalMemoryBytes());
-  int64_t estimate = estimateBakeBytes(scene, o);
+  const bool overlap = o.overlap < 0 ? !dev->isCpu() : o.overlap != 0;
+  BakeOptions resolved = o;
+  resolved.overlap = overlap ? 1 : 0;
+  int64_t estimate = estimateBakeBytes(scene, resolved);
   if (double(estimate) > budget)
     fail(PPRT_ERROR_OUT_OF_MEMORY, "the bake needs about " + std::to_string(estimate >> 20) + " MiB, above the budget of " +
                                        std::to_string(int64_t(budget) >> 20) +
@@ -429,6 +458,10 @@ BakeResult runBake(const std::shared_ptr<ClDevice>& dev, const std::shared_ptr<c
     vo.threads = threads;
     vo.skipHorizon = o.skipHorizon;
     vo.previous = (o.reuseRays && previous) ? previous : nullptr;
+    if (cb.live) {
+      cb.live->raysTraced = 0;
+      vo.raysTraced = &cb.live->raysTraced;
+    }
     if (cb.onProgress)
       vo.progress = [&cb, level](int64_t done, int64_t all) { return cb.onProgress(level, "trace", double(done), double(all)); };
     return std::make_shared<Visibility>(computeVisibility(scene, bvh, vo));
@@ -468,7 +501,7 @@ BakeResult runBake(const std::shared_ptr<ClDevice>& dev, const std::shared_ptr<c
       std::vector<OccludedEntry>().swap(vis->entries);
     }
     // Overlap: trace level r+1 on the Embree threads while the device shades level r.
-    if (o.progressive && o.overlap && level < o.level) {
+    if (o.progressive && overlap && level < o.level) {
       std::shared_ptr<Visibility> cur = vis;
       nextVis = std::async(std::launch::async, [&trace, level, cur] { return trace(level + 1, cur.get()); });
     }
@@ -487,8 +520,19 @@ BakeResult runBake(const std::shared_ptr<ClDevice>& dev, const std::shared_ptr<c
     rep.threshold = o.adaptive ? o.threshold : 0.0;
     rep.visibilityBytes = int64_t(vis->bytes());
     std::shared_ptr<Transport> t;
+    // The previous level's transport was published (the caller retained it if it wanted it).
+    result.transport.reset();
     try {
-      t = shadeVisibility(dev, scene, *vis, o, channels, rep, cb);
+      t = shadeDirect(dev, scene, *vis, channels, rep);
+      // Only DS reads the occlusion mask and the straddle lists (a next level reuses I's entries).
+      std::vector<uint32_t>().swap(vis->occludedMask);
+      std::vector<uint32_t>().swap(vis->straddleCells);
+      std::vector<uint32_t>().swap(vis->straddleStart);
+      releaseFreedMemory();
+      addInterreflections(dev, scene, vis->A, level, o, channels, *t, rep, cb);
+      // A is this level's alone (the next level reuses I's entries, not A).
+      vis->A = SparseRows();
+      releaseFreedMemory();
     } catch (...) {
       if (nextVis.valid()) nextVis.wait();
       throw;
@@ -504,6 +548,9 @@ BakeResult runBake(const std::shared_ptr<ClDevice>& dev, const std::shared_ptr<c
       fail(PPRT_ERROR_CANCELLED, "bake cancelled after level " + std::to_string(level));
     }
     if (!o.progressive || level == o.level) break;
+    // Published and not the last: the caller retained it if it wanted it.
+    result.transport.reset();
+    t.reset();
     // Published: checkpoint this level's rays so a killed bake resumes at level + 1.
     if (checkpoints) writeCheckpoint(checkpointPath(o.checkpoint, level), *vis, fingerprint);
   }
@@ -523,9 +570,10 @@ BakeResult runBake(const std::shared_ptr<ClDevice>& dev, const std::shared_ptr<c
   j["threads"] = threads;
   j["device"] = dev->name();
   j["options"] = {{"level", o.level},           {"bounces", o.bounces},           {"threshold", o.threshold},
-                  {"progressive", o.progressive}, {"overlap", o.overlap},           {"skip_horizon", o.skipHorizon},
+                  {"progressive", o.progressive}, {"overlap", overlap},           {"skip_horizon", o.skipHorizon},
                   {"skip_grey", o.skipGrey},     {"skip_unoccluded", o.skipUnoccluded}, {"adaptive", o.adaptive},
                   {"reuse_rays", o.reuseRays}};
+  j["overlap_option"] = o.overlap < 0 ? "auto" : (o.overlap ? "on" : "off");
   j["memory_estimate_bytes"] = estimate;
   j["resumed_from_level"] = result.resumedFromLevel;
   j["levels"] = nlohmann::json::array();

@@ -1,6 +1,7 @@
 // The bake: DS (OpenCL) and IR (OpenCL) on top of visibility, one level or progressively 0..R, and
 // the device-side transport it publishes. Relighting lives here too (it reads the same buffer).
 #pragma once
+#include <atomic>
 #include <CL/cl.h>
 
 #include <functional>
@@ -20,7 +21,10 @@ struct BakeOptions {
   int bounces = 8;
   double threshold = 1e-3;
   bool progressive = false;
-  bool overlap = true;
+  // Progressive: trace level r+1 while level r is shaded. 1 on, 0 off, -1 auto: on unless the
+  // OpenCL device is the CPU (then IR and the trace share the same cores and the overlap only adds
+  // contention: measured slower at every level on 2 cores, docs/bench/).
+  int overlap = -1;
   bool skipHorizon = true;
   bool skipGrey = true;
   bool skipUnoccluded = true;
@@ -68,11 +72,19 @@ struct LevelReport {
   int64_t transportBytes = 0, visibilityBytes = 0, peakRssBytes = 0;
 };
 
+// What a running bake has done so far, readable from any thread (the progress callback's view).
+struct BakeLive {
+  std::atomic<int64_t> raysTraced{0};  // in the level being traced
+  std::atomic<int> bounce{0};          // deepest IR bounce reached in the level being shaded
+  std::atomic<int> bounceCap{0};
+};
+
 struct BakeCallbacks {
   // Called with each level's transport; return false to cancel.
   std::function<bool(const std::shared_ptr<Transport>&, const LevelReport&)> onLevel;
   // (level, stage, done, total); return false to cancel.
   std::function<bool(int, const char*, double, double)> onProgress;
+  BakeLive* live = nullptr;  // optional: counters updated as the bake runs
 };
 
 struct BakeResult {
@@ -87,6 +99,13 @@ struct BakeResult {
 std::shared_ptr<Transport> shadeVisibility(const std::shared_ptr<ClDevice>& device, const SceneData& scene,
                                            const struct Visibility& vis, const BakeOptions& options, uint32_t channels,
                                            LevelReport& report, const BakeCallbacks& callbacks);
+// The two halves of shadeVisibility, so a caller can release what only DS needs (I's mask and
+// straddle lists) before IR allocates its buffers: T0 = DS, then T += the bounces through A.
+std::shared_ptr<Transport> shadeDirect(const std::shared_ptr<ClDevice>& device, const SceneData& scene,
+                                       const struct Visibility& vis, uint32_t channels, LevelReport& report);
+void addInterreflections(const std::shared_ptr<ClDevice>& device, const SceneData& scene, const struct SparseRows& A,
+                         int level, const BakeOptions& options, uint32_t channels, Transport& transport,
+                         LevelReport& report, const BakeCallbacks& callbacks);
 
 BakeResult runBake(const std::shared_ptr<ClDevice>& device, const std::shared_ptr<const SceneData>& scene,
                    const BakeOptions& options, const BakeCallbacks& callbacks);

@@ -157,6 +157,9 @@ ClDevice::ClDevice(const std::map<std::string, std::string>& config, cl_command_
   version_ = deviceInfoString(device_, CL_DEVICE_VERSION);
   platformName_ = platformInfoString(platform_, CL_PLATFORM_NAME);
   isPocl_ = platformName_.find("Portable Computing Language") != std::string::npos;
+  cl_device_type type = 0;
+  if (clGetDeviceInfo(device_, CL_DEVICE_TYPE, sizeof type, &type, nullptr) == CL_SUCCESS)
+    isCpu_ = (type & CL_DEVICE_TYPE_CPU) != 0;
 
   std::string ecfg = "threads=" + std::to_string(threads_) + ",set_affinity=0";
   embree_ = rtcNewDevice(ecfg.c_str());

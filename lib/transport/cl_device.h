@@ -35,6 +35,8 @@ public:
   const std::string& platformName() const { return platformName_; }
   const std::string& version() const { return version_; }
   bool isPocl() const { return isPocl_; }
+  // The OpenCL device runs on the host's cores (PoCL's CPU device): the cores Embree traces on.
+  bool isCpu() const { return isCpu_; }
 
   // A kernel of the library's program (built in the background from device creation on, so the
   // build overlaps scene loading and BVH construction). Kernels are cached; callers hold lock().
@@ -56,6 +58,7 @@ private:
   int threads_ = 0;
   bool verbose_ = false;
   bool isPocl_ = false;
+  bool isCpu_ = true;
   std::string name_, platformName_, version_;
   std::mutex lock_;
   std::mutex programLock_;

@@ -84,26 +84,71 @@ size_t Visibility::bytes() const {
 
 namespace {
 
-// What one worker produces for a contiguous block of vertices; blocks are joined in order, so the
-// result does not depend on the number of threads or the schedule.
-struct Block {
-  std::vector<uint32_t> entryCount;  // per vertex of the block
-  std::vector<OccludedEntry> entries;
-  std::vector<uint32_t> straddleCount;  // per vertex of the block
-  std::vector<uint32_t> straddleCells;
-  SparseRows A;
-  int64_t traced = 0, reused = 0, below = 0, occluded = 0, back = 0;
-};
+// Each worker produces one VisibilityBlock per 64 vertices; blocks are joined in order, so the result
+// does not depend on the number of threads or the schedule.
+using Block = VisibilityBlock;
 
 constexpr size_t kBlockVertices = 64;
 
-// What one vertex's ray in one cell found.
-struct CellResult {
-  bool needed = false;
-  bool hit = false;
-  uint32_t prim = 0;
-  float u = 0, v = 0;
+// An occluded cell of one vertex, and where the cell lies relative to its horizon.
+struct CellHit {
+  uint32_t cell, prim;
+  float u, v;
+  Horizon side;
 };
+
+// A run of cells [begin, end) on the same side of a vertex's horizon.
+struct CellRun {
+  uint32_t begin, end;
+  Horizon side;
+};
+
+// Classifies every level-r cell against the horizon of n, in cell order, coarse to fine: a cell of
+// level k < r whose four corners are all clearly above (below) the plane has all its descendants
+// (the contiguous range of its 4^(r-k) children) above (below), since the cell is the convex cone
+// over its corners and a child corner is a normalised non-negative mix of them (its dot product is
+// at least the smallest corner's). Only cells near the horizon are refined down to level r, where
+// horizonClass decides exactly as it would cell by cell; so the result is the same, in O(horizon)
+// instead of O(cells).
+void classifyCells(const std::vector<const CellLevel*>& levels, int r, const Vec3& n, std::vector<CellRun>& runs) {
+  constexpr double kMargin = 1e-9;  // far above the rounding of the corner dot products
+  runs.clear();
+  auto emit = [&runs](uint32_t b, uint32_t e, Horizon side) {
+    if (!runs.empty() && runs.back().side == side && runs.back().end == b)
+      runs.back().end = e;
+    else
+      runs.push_back({b, e, side});
+  };
+  struct Item {
+    int k;
+    uint32_t cell;
+  };
+  Item stack[6 + 3 * (kMaxLevel + 1)];
+  int top = 0;
+  for (int c = 5; c >= 0; --c) stack[top++] = {0, uint32_t(c)};
+  while (top > 0) {
+    const Item it = stack[--top];
+    const CellLevel& L = *levels[size_t(it.k)];
+    if (it.k == r) {
+      emit(it.cell, it.cell + 1, horizonClass(L, it.cell, n));
+      continue;
+    }
+    double lo = 1e300, hi = -1e300;
+    for (int k = 0; k < 4; ++k) {
+      const double d = dot(L.corners[size_t(4 * it.cell + k)], n);
+      lo = std::min(lo, d);
+      hi = std::max(hi, d);
+    }
+    const uint32_t span = 1u << (2 * (r - it.k));
+    if (lo > kMargin) {
+      emit(it.cell * span, (it.cell + 1) * span, Horizon::Above);
+    } else if (hi < -kMargin) {
+      emit(it.cell * span, (it.cell + 1) * span, Horizon::Below);
+    } else {
+      for (int q = 3; q >= 0; --q) stack[top++] = {it.k + 1, 4 * it.cell + uint32_t(q)};
+    }
+  }
+}
 
 }  // namespace
 
@@ -133,8 +178,12 @@ Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const 
   auto workBody = [&]() {
     RTCIntersectContext ctx;
     std::vector<std::pair<uint32_t, float>> pairs;
-    std::vector<CellResult> results;
+    std::vector<CellRun> runs;
+    std::vector<CellHit> reusedHits, tracedHits;
     std::vector<uint32_t> pending;
+    std::vector<Horizon> pendingSide;
+    std::vector<const CellLevel*> levels;
+    for (int k = 0; k <= options.level; ++k) levels.push_back(&cellLevel(k));
     for (;;) {
       size_t b = nextBlock.fetch_add(1);
       if (b >= nblocks || cancelled.load(std::memory_order_relaxed)) return;
@@ -158,36 +207,35 @@ Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const 
         size_t firstEntry = blk.entries.size();
         pairs.clear();
         size_t firstStraddle = blk.straddleCells.size();
-        // 1. Classify every cell: below the horizon (no ray), reused from the parent level, or traced.
-        results.assign(size_t(cells), CellResult{});
+        // 1. Classify the cells: below the horizon (no ray), reused from the parent level, or traced.
+        classifyCells(levels, options.level, n, runs);
         pending.clear();
-        for (int64_t j = 0; j < cells; ++j) {
-          Horizon side = horizonClass(cl, j, n);
-          if (side == Horizon::Straddles) blk.straddleCells.push_back(uint32_t(j));
-          if (options.skipHorizon && side == Horizon::Below) {
-            ++blk.below;
+        pendingSide.clear();
+        reusedHits.clear();
+        tracedHits.clear();
+        for (const CellRun& run : runs) {
+          if (run.side == Horizon::Straddles)
+            for (uint32_t j = run.begin; j < run.end; ++j) blk.straddleCells.push_back(j);
+          if (options.skipHorizon && run.side == Horizon::Below) {
+            blk.cellsBelowHorizon += int64_t(run.end - run.begin);
             continue;
           }
-          CellResult& res = results[size_t(j)];
-          res.needed = true;
-          if (prev && !cl.isNewSample(j)) {
-            // The same sample, moved the same way: the parent cell's ray is this cell's ray.
-            uint32_t parent = uint32_t(j / 4);
-            while (pe < pend && pe->cell < parent) ++pe;
-            if (pe < pend && pe->cell == parent) {
-              res.hit = true;
-              res.prim = pe->prim;
-              res.u = pe->u;
-              res.v = pe->v;
+          for (uint32_t j = run.begin; j < run.end; ++j) {
+            if (prev && !cl.isNewSample(j)) {
+              // The same sample, moved the same way: the parent cell's ray is this cell's ray.
+              const uint32_t parent = j / 4;
+              while (pe < pend && pe->cell < parent) ++pe;
+              if (pe < pend && pe->cell == parent) reusedHits.push_back({j, pe->prim, pe->u, pe->v, run.side});
+              ++blk.raysReused;
+            } else {
+              pending.push_back(j);
+              pendingSide.push_back(run.side);
             }
-            ++blk.reused;
-          } else {
-            pending.push_back(uint32_t(j));
           }
         }
         // 2. Trace: 16-ray occlusion packets from the one origin (coherent), then a closest-hit
         // query only for the blocked rays, which are the only ones whose hit point matters.
-        blk.traced += int64_t(pending.size());
+        blk.raysTraced += int64_t(pending.size());
         for (size_t i = 0; i < pending.size(); i += 16) {
           alignas(64) int valid[16];
           alignas(64) RTCRay16 packet;
@@ -230,36 +278,39 @@ Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const 
             rtcInitIntersectContext(&ctx);
             rtcIntersect1(bvh.handle(), &ctx, &rh);
             if (rh.hit.geomID == RTC_INVALID_GEOMETRY_ID) continue;  // grazing disagreement: treat as open
-            CellResult& res = results[pending[i + size_t(l)]];
-            res.hit = true;
-            res.u = rh.hit.u;
-            res.v = rh.hit.v;
             // One-sided surfaces, judged by the shading normal at the hit (DESIGN §1).
             const uint32_t* t = tri + 3 * size_t(rh.hit.primID);
-            double w0 = 1.0 - res.u - res.v;
+            const double w0 = 1.0 - rh.hit.u - rh.hit.v;
             Vec3 sn = Vec3(nrm[3 * t[0]], nrm[3 * t[0] + 1], nrm[3 * t[0] + 2]) * w0 +
-                      Vec3(nrm[3 * t[1]], nrm[3 * t[1] + 1], nrm[3 * t[1] + 2]) * res.u +
-                      Vec3(nrm[3 * t[2]], nrm[3 * t[2] + 1], nrm[3 * t[2] + 2]) * res.v;
-            res.prim = dot(sn, dirs[l]) < 0 ? rh.hit.primID : kBackFace;
+                      Vec3(nrm[3 * t[1]], nrm[3 * t[1] + 1], nrm[3 * t[1] + 2]) * double(rh.hit.u) +
+                      Vec3(nrm[3 * t[2]], nrm[3 * t[2] + 1], nrm[3 * t[2] + 2]) * double(rh.hit.v);
+            const uint32_t prim = dot(sn, dirs[l]) < 0 ? rh.hit.primID : kBackFace;
+            tracedHits.push_back({pending[i + size_t(l)], prim, rh.hit.u, rh.hit.v, pendingSide[i + size_t(l)]});
           }
         }
-        // 3. Emit I (sorted by cell), the mask and the row of A.
-        for (int64_t j = 0; j < cells; ++j) {
-          const CellResult& res = results[size_t(j)];
-          if (!res.hit) continue;
-          OccludedEntry e{uint32_t(j), res.prim, res.u, res.v};
+        // 3. Emit I (sorted by cell: the reused and traced hits are each in cell order), the mask and
+        // the row of A.
+        size_t ri = 0, ti = 0;
+        while (ri < reusedHits.size() || ti < tracedHits.size()) {
+          const bool takeReused =
+              ti == tracedHits.size() || (ri < reusedHits.size() && reusedHits[ri].cell < tracedHits[ti].cell);
+          const CellHit& h = takeReused ? reusedHits[ri++] : tracedHits[ti++];
+          const uint32_t j = h.cell;
           mask[j >> 5] |= 1u << (j & 31);
-          ++blk.occluded;
-          blk.entries.push_back(e);
-          if (e.prim == kBackFace) {
-            ++blk.back;
+          ++blk.occludedRays;
+          blk.entries.push_back(OccludedEntry{j, h.prim, h.u, h.v});
+          if (h.prim == kBackFace) {
+            ++blk.backFaceHits;
             continue;
           }
-          float w = float(clippedCosine(cl, j, n) / kPi);
-          const uint32_t* t = tri + 3 * size_t(e.prim);
-          pairs.emplace_back(t[0], w * (1.0f - e.u - e.v));
-          pairs.emplace_back(t[1], w * e.u);
-          pairs.emplace_back(t[2], w * e.v);
+          // F = N . W_j for a cell wholly above the horizon; the clipped polygon otherwise.
+          const double* W = &cl.vectorIrradiance[3 * size_t(j)];
+          const double F = h.side == Horizon::Above ? n.x * W[0] + n.y * W[1] + n.z * W[2] : clippedCosine(cl, j, n);
+          const float w = float(F / kPi);
+          const uint32_t* t = tri + 3 * size_t(h.prim);
+          pairs.emplace_back(t[0], w * (1.0f - h.u - h.v));
+          pairs.emplace_back(t[1], w * h.u);
+          pairs.emplace_back(t[2], w * h.v);
         }
         blk.entryCount[v - v0] = uint32_t(blk.entries.size() - firstEntry);
         blk.straddleCount[v - v0] = uint32_t(blk.straddleCells.size() - firstStraddle);
@@ -280,6 +331,7 @@ Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const 
         }
       }
       verticesDone.fetch_add(int64_t(v1 - v0));
+      if (options.raysTraced) options.raysTraced->fetch_add(blk.raysTraced);
     }
   };
 
@@ -334,48 +386,74 @@ Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const 
 
   // Join the blocks in vertex order.
   Timer mergeTimer;
-  size_t totalEntries = 0, totalRows = 0, totalNnz = 0;
-  for (auto& b : blocks) {
+  joinBlocks(vis, nv, blocks.size(), [&blocks](size_t i) -> VisibilityBlock& { return blocks[i]; });
+  blocks.clear();
+  blocks.shrink_to_fit();
+  vis.mergeMs = mergeTimer.ms();
+  return vis;
+}
+
+void joinBlocks(Visibility& vis, size_t nv, size_t count, const std::function<VisibilityBlock&(size_t)>& block) {
+  size_t totalEntries = 0, totalRows = 0, totalNnz = 0, totalStraddle = 0, totalMask = 0;
+  bool masks = count > 0;
+  for (size_t i = 0; i < count; ++i) {
+    const VisibilityBlock& b = block(i);
     totalEntries += b.entries.size();
     totalRows += b.A.rows();
     totalNnz += b.A.nnz();
+    totalStraddle += b.straddleCells.size();
+    totalMask += b.mask.size();
+    masks = masks && b.mask.size() == b.entryCount.size() * vis.wordsPerRow;
   }
   if (totalNnz >= 0xffffffffull) fail(PPRT_ERROR_OUT_OF_MEMORY, "IR operator exceeds 2^32 non-zeros; use a lower level");
   vis.rowStart.assign(nv + 1, 0);
   vis.straddleStart.assign(nv + 1, 0);
-  size_t totalStraddle = 0;
-  for (auto& b : blocks) totalStraddle += b.straddleCells.size();
-  vis.straddleCells.reserve(totalStraddle);
   vis.entries.reserve(totalEntries);
+  vis.straddleCells.reserve(totalStraddle);
+  if (masks) vis.occludedMask.reserve(totalMask);
   vis.A.rowVertex.reserve(totalRows);
   vis.A.rowPtr.reserve(totalRows + 1);
   vis.A.cols.reserve(totalNnz);
   vis.A.vals.reserve(totalNnz);
-  size_t v = 0;
-  for (auto& b : blocks) {
+  if (vis.A.rowPtr.empty()) vis.A.rowPtr.push_back(0);
+  size_t v = 0, freed = 0;
+  for (size_t k = 0; k < count; ++k) {
+    VisibilityBlock& b = block(k);
+    if (v + b.entryCount.size() > nv) fail(PPRT_ERROR_INVALID_OPERATION, "visibility blocks cover more than the vertices");
     for (size_t i = 0; i < b.entryCount.size(); ++i, ++v) {
       vis.rowStart[v + 1] = vis.rowStart[v] + b.entryCount[i];
       vis.straddleStart[v + 1] = vis.straddleStart[v] + b.straddleCount[i];
     }
-    vis.straddleCells.insert(vis.straddleCells.end(), b.straddleCells.begin(), b.straddleCells.end());
     vis.entries.insert(vis.entries.end(), b.entries.begin(), b.entries.end());
-    uint32_t base = uint32_t(vis.A.cols.size());
+    vis.straddleCells.insert(vis.straddleCells.end(), b.straddleCells.begin(), b.straddleCells.end());
+    if (masks) vis.occludedMask.insert(vis.occludedMask.end(), b.mask.begin(), b.mask.end());
+    const uint32_t base = uint32_t(vis.A.cols.size());
     vis.A.rowVertex.insert(vis.A.rowVertex.end(), b.A.rowVertex.begin(), b.A.rowVertex.end());
     for (size_t r = 1; r < b.A.rowPtr.size(); ++r) vis.A.rowPtr.push_back(base + b.A.rowPtr[r]);
     vis.A.cols.insert(vis.A.cols.end(), b.A.cols.begin(), b.A.cols.end());
     vis.A.vals.insert(vis.A.vals.end(), b.A.vals.begin(), b.A.vals.end());
     vis.A.nnzBeforeMerge += b.A.nnzBeforeMerge;
-    vis.raysTraced += b.traced;
-    vis.raysReused += b.reused;
-    vis.cellsBelowHorizon += b.below;
-    vis.occludedRays += b.occluded;
-    vis.backFaceHits += b.back;
-    b = Block();
+    vis.raysTraced += b.raysTraced;
+    vis.raysReused += b.raysReused;
+    vis.cellsBelowHorizon += b.cellsBelowHorizon;
+    vis.occludedRays += b.occludedRays;
+    vis.backFaceHits += b.backFaceHits;
+    freed += b.entries.size() * sizeof(OccludedEntry) + b.A.nnz() * 8 + b.straddleCells.size() * 4 + b.mask.size() * 4;
+    b = VisibilityBlock();
+    // malloc keeps small freed blocks for reuse; hand them back every 16 MiB joined.
+    if (freed > (size_t(16) << 20)) {
+      releaseFreedMemory();
+      freed = 0;
+    }
   }
+  for (; v < nv; ++v) {
+    vis.rowStart[v + 1] = vis.rowStart[v];
+    vis.straddleStart[v + 1] = vis.straddleStart[v];
+  }
+  releaseFreedMemory();
+  vis.rowsWithOcclusion = 0;
   for (size_t i = 0; i < nv; ++i)
     if (vis.rowStart[i + 1] > vis.rowStart[i]) ++vis.rowsWithOcclusion;
-  vis.mergeMs = mergeTimer.ms();
-  return vis;
 }
 
 Visibility mergeVisibility(std::vector<Visibility>& parts) {

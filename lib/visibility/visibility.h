@@ -73,6 +73,7 @@ struct VisibilityOptions {
   size_t vertexBegin = 0, vertexEnd = SIZE_MAX;
   // Progress: (vertices done, total); return false to cancel (throws CANCELLED).
   std::function<bool(int64_t, int64_t)> progress;
+  std::atomic<int64_t>* raysTraced = nullptr;  // optional: incremented as blocks finish
 };
 
 struct Visibility {
@@ -92,6 +93,26 @@ struct Visibility {
   double traceMs = 0, mergeMs = 0;
   size_t bytes() const;
 };
+
+// The rows of a contiguous range of vertices, as one ray thread (a block of 64 vertices) or one
+// cluster task (a vertex range) produces them; joinBlocks concatenates them in order.
+struct VisibilityBlock {
+  std::vector<uint32_t> entryCount;     // per vertex of the range
+  std::vector<OccludedEntry> entries;
+  std::vector<uint32_t> straddleCount;  // per vertex of the range
+  std::vector<uint32_t> straddleCells;
+  std::vector<uint32_t> mask;           // per vertex of the range, wordsPerRow words (may be left empty)
+  SparseRows A;                         // rows of the range, rowPtr from 0
+  int64_t raysTraced = 0, raysReused = 0, cellsBelowHorizon = 0, occludedRays = 0, backFaceHits = 0;
+};
+
+// Fills vis's rows (vis.level, cells and wordsPerRow set) from `count` blocks that tile the
+// vertices [0, V) in order; block(i) gives the i-th. Each block is emptied once copied and the
+// freed memory handed back to the system as the join goes, so the blocks and the whole never
+// coexist in full. Masks are copied only if the blocks carry them (a caller that fills
+// vis.occludedMask itself leaves them empty). Throws OUT_OF_MEMORY past 2^32 non-zeros.
+void joinBlocks(Visibility& vis, size_t vertices, size_t count, const std::function<VisibilityBlock&(size_t)>& block);
+
 
 Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const VisibilityOptions& options);
 
