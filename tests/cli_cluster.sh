@@ -76,12 +76,16 @@ expect_fault opencl.log "rank 2" "CL_INVALID_VALUE" -- scene.ply "${opts[@]}" --
   --inject-fault rank=2,kind=opencl,level=1
 expect_fault hang.log "rank 2" "stopped responding" -- scene.ply --max-level 2 --bounces 8 -q --heartbeat-timeout 3 \
   --mode v2 -o hang.pprt --inject-fault rank=2,kind=hang,level=1
-# Killed (SIGKILL): mpiexec (hydra) ends the whole job at once and reports the bad termination
-# itself; bounded and non-zero. (A rank that hangs instead is named by the master's watchdog, above.)
+# Killed (SIGKILL): mpiexec (hydra) ends the whole job at once and names a PID only (not always the
+# one that died first); the rank's keeper process names it first. The roster every run prints on
+# stderr maps the keeper's report to the rank's process. (A rank that hangs: the master names it.)
 # (In its own folder: the master is killed mid-flight, possibly in the middle of writing a level.)
 mkdir kill && cd kill
-expect_fault kill.log "BAD TERMINATION" -- ../scene.ply --max-level 2 --bounces 8 -q --mode v2 -o kill.pprt \
-  --inject-fault rank=2,kind=kill,level=1
+expect_fault kill.log "rank 2 (pid" "was killed by signal 9" -- ../scene.ply --max-level 2 --bounces 8 -q --mode v2 \
+  -o kill.pprt --inject-fault rank=2,kind=kill,level=1
+dead=$(sed -n 's/.*rank 2 (pid \([0-9]*\) on .*killed by signal.*/\1/p' kill.log | head -1)
+[ -n "$dead" ] && grep -q "ranks .*2: pid $dead@" kill.log || { cat kill.log; fail "the roster does not map pid $dead to rank 2"; }
+if grep "was killed by signal" kill.log | grep -qv "rank 2 "; then cat kill.log; fail "a rank other than 2 was reported killed"; fi
 cd ..
 # The failed bad-task run left levels 0 and 1, intact; --resume finishes it with the same answer.
 test -s fault.L0.pprt && test -s fault.L1.pprt || fail "completed levels were not kept"

@@ -15,6 +15,7 @@
 
 int main(int argc, char** argv) {
   using namespace pprt::cluster;
+  keepRank();
   CLI::App app{"pprt-cluster: progressive precomputed radiance transfer on an MPI cluster"};
   ClusterOptions o;
   app.add_option("mesh", o.mesh, "input mesh (PLY, OBJ, OFF, STL); every rank reads it");

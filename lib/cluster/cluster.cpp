@@ -1,6 +1,10 @@
 #include "cluster/cluster.h"
 
+#include <sys/wait.h>
 #include <unistd.h>
+
+#include <cerrno>
+#include <cstring>
 
 #include <csignal>
 #include <cstdio>
@@ -16,10 +20,53 @@
 
 namespace pprt::cluster {
 
+namespace {
+volatile std::sig_atomic_t gPeerFailure = 0;
+extern "C" void onPeerFailure(int) { gPeerFailure = 1; }
+}  // namespace
+
+bool peerFailureSignalled() { return gPeerFailure != 0; }
+
+void keepRank() {
+  const char* rank = std::getenv("PMI_RANK");
+  if (!rank || std::getenv("PPRT_CLUSTER_NO_KEEPER")) return;
+  std::fflush(nullptr);
+  const pid_t child = fork();
+  if (child <= 0) return;  // the rank itself (or no fork: run unkept)
+  // The keeper: the launcher's signals reach the whole process group, so the rank gets them itself;
+  // the keeper only outlives it long enough to report.
+  std::signal(SIGINT, SIG_IGN);
+  std::signal(SIGTERM, SIG_IGN);
+  std::signal(SIGUSR1, SIG_IGN);
+  std::signal(SIGPIPE, SIG_IGN);
+  int status = 0;
+  while (waitpid(child, &status, 0) < 0) {
+    if (errno != EINTR) _exit(70);
+  }
+  if (WIFEXITED(status)) _exit(WEXITSTATUS(status));
+  const int sig = WIFSIGNALED(status) ? WTERMSIG(status) : 0;
+  char host[256] = {0};
+  gethostname(host, sizeof host - 1);
+  std::fprintf(stderr, "pprt-cluster: error: rank %s (pid %d on %s) was killed by signal %d (%s)\n", rank, int(child),
+               host, sig, strsignal(sig));
+  std::fflush(stderr);
+  _exit(128 + sig);
+}
+
 MpiSession::MpiSession(int* argc, char*** argv) {
   // A peer that dies can make the transport write to a closed socket; that must be an error the
   // watchdog reports, not a SIGPIPE that silently ends this rank too.
   std::signal(SIGPIPE, SIG_IGN);
+  // The launcher's "a process failed" notice (see peerFailureSignalled), unless the application
+  // embedding us handles SIGUSR1 itself.
+  struct sigaction current {};
+  if (sigaction(SIGUSR1, nullptr, &current) == 0 && current.sa_handler == SIG_DFL) {
+    struct sigaction sa {};
+    sa.sa_handler = onPeerFailure;
+    sigemptyset(&sa.sa_mask);
+    sa.sa_flags = SA_RESTART;
+    sigaction(SIGUSR1, &sa, nullptr);
+  }
   // FUNNELED: only the main thread of each rank calls MPI; compute runs in helper threads.
   int provided = 0;
   MPI_Init_thread(argc, argv, MPI_THREAD_FUNNELED, &provided);

@@ -45,6 +45,14 @@ struct ClusterOptions {
 int runCluster(const ClusterOptions& options);
 
 // MPI_Init_thread(FUNNELED) / MPI_Finalize, and the thread budget per rank.
+// Call first in main, before MPI_Init. Under an MPI launcher (PMI_RANK set), the process forks: the
+// child returns and runs the rank; the parent stays behind as its keeper, waits for it and exits
+// with its status. If the rank is killed by a signal (SIGKILL, the OOM killer), the keeper first
+// prints "rank R (pid P on HOST) was killed by signal S", so the job's end names the rank and the
+// cause: mpiexec itself names only a PID, and not always the one that died first. Returns in the
+// child (or when no launcher is seen, or fork fails); never returns in the keeper.
+void keepRank();
+
 class MpiSession {
 public:
   MpiSession(int* argc, char*** argv);

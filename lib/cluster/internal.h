@@ -32,6 +32,11 @@ enum Kind : uint32_t {
 enum BcastWhat : uint32_t { kBcastCalib = 0, kBcastA = 1, kBcastT = 2 };
 enum Flags : uint32_t { kWithParent = 2, kCompress = 4 };
 
+// Set when the launcher signals that a process of the job failed (hydra's mpiexec
+// -disable-auto-cleanup sends SIGUSR1 to the survivors; left at its default, that signal would end
+// them too, silently). The master then finds the silent rank and names it.
+bool peerFailureSignalled();
+
 struct Fault {
   int rank = -1, level = -1, task = 0;
   std::string kind = "error";  // error | opencl | kill | hang

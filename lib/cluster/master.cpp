@@ -177,6 +177,7 @@ private:
   }
 
   void pump() {
+    if (peerFailureSignalled() && !diagnosing_) linkFailed(-1, "mpiexec reported a failed process");
     link_.progress();
     Header h;
     int from = 0;
@@ -267,8 +268,15 @@ private:
     for (int r = 0; r < c_.size; ++r)
       ranks += (r ? ", " : "") + std::to_string(r) + ": pid " + std::to_string(r ? info_[size_t(r)].pid : c_.pid) + "@" +
                (r ? info_[size_t(r)].host : c_.host);
-    log("pprt-cluster: %d ranks (%s), %d thread%s per rank, device %s\n", c_.size, ranks.c_str(), c_.threads,
-        c_.threads == 1 ? "" : "s", dev_->name().c_str());
+    // Always (also with --quiet), on stderr: a launcher that kills the job when a rank dies
+    // (mpiexec without -disable-auto-cleanup) names the dead process by PID only; this maps it.
+    {
+      std::lock_guard<std::mutex> g(printLock_);
+      std::fprintf(stderr, "pprt-cluster: ranks %s\n", ranks.c_str());
+      std::fflush(stderr);
+    }
+    log("pprt-cluster: %d ranks, %d thread%s per rank, device %s\n", c_.size, c_.threads, c_.threads == 1 ? "" : "s",
+        dev_->name().c_str());
   }
 
   // ---- tasks ---------------------------------------------------------------------------------
