@@ -19,17 +19,18 @@
 using namespace pprt;
 
 int main(int argc, char** argv) {
-  std::string mesh, csv = "bench_progressive.csv";
+  std::string mesh, csv = "bench_progressive.csv", only;
   int levels = 4, bounces = 2;
   for (int i = 1; i < argc; ++i) {
     std::string a = argv[i];
     if (a == "--levels" && i + 1 < argc) levels = std::stoi(argv[++i]);
     else if (a == "--bounces" && i + 1 < argc) bounces = std::stoi(argv[++i]);
     else if (a == "--csv" && i + 1 < argc) csv = argv[++i];
+    else if (a == "--only" && i + 1 < argc) only = argv[++i];
     else if (a[0] != '-') mesh = a;
   }
   if (mesh.empty()) {
-    std::fprintf(stderr, "usage: pprt-bench-progressive MESH [--levels 4] [--bounces 2] [--csv FILE]\n");
+    std::fprintf(stderr, "usage: pprt-bench-progressive MESH [--levels 4] [--bounces 2] [--csv FILE] [--only cold-off|warm-off|warm-on]\n");
     return 2;
   }
   const char* paper[] = {"456", "1407", "5566", "26496", "-", "-"};  // Table 2, V2, 17,730-vertex bunny, 12 nodes
@@ -39,12 +40,13 @@ int main(int argc, char** argv) {
   struct Config {
     const char* cache;
     bool overlap;
-  } configs[] = {{"cold", true}, {"warm", true}, {"warm", false}};
+  } configs[] = {{"cold", false}, {"warm", false}, {"warm", true}};  // off is the default on a CPU device
   std::printf("%s, %d bounces, grey albedo 0.8; times from the bake call (scene loaded, device created)\n", mesh.c_str(),
               bounces);
   std::printf("%-5s %-8s %6s %6s %10s %10s %12s %14s\n", "cache", "overlap", "level", "cells", "new rays", "reused",
               "published ms", "paper V2 ms");
   for (const Config& c : configs) {
+    if (!only.empty() && only != std::string(c.cache) + (c.overlap ? "-on" : "-off")) continue;
     int fds[2];
     if (pipe(fds) != 0) return 1;
     pid_t pid = fork();

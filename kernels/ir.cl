@@ -4,67 +4,71 @@
 #include "pprt_shared.h"
 #endif
 
-// Four float16 accumulators wide; lib/transport/bake.cpp's kIrWidth must match.
+// Chunk widths: 64 cells (four float16 accumulators; lib/transport/bake.h's kIrWidth must match),
+// and 16 for levels of at most 16 cells (level 0: six cells), where a 64-wide chunk would be mostly
+// padding. The padding adds exact zeros, so both widths give the same bits.
 #define PPRT_IR_WIDTH 64
+#define PPRT_IR_VECS_64(X) X(0) X(1) X(2) X(3)
+#define PPRT_IR_SUM_64 ((a0 + a1) + (a2 + a3))
+#define PPRT_IR_VECS_16(X) X(0)
+#define PPRT_IR_SUM_16 (a0)
+
+#define PPRT_IR_ZERO(k) float16 a##k = (float16)(0.0f);
+#define PPRT_IR_FMA(k) a##k += w * vload16(k, p);
+#define PPRT_IR_SCALE(k) a##k *= rho;
+#define PPRT_IR_STORE(k) vstore16(a##k, k, dst);
+#define PPRT_IR_ADD(k) vstore16(vload16(k, t) + a##k, k, t);
+#define PPRT_IR_LOAD(k) float16 a##k = vload16(k, p);
 
 // One bounce of one channel. One work-item per row of A (a vertex with occluded, front-facing hits);
-// four independent float16 accumulators: PoCL does not vectorise a scalar loop over columns but
-// does emit these as vectors. prev and cur are chunk buffers [channel][vertex][64]; a launch per
+// independent float16 accumulators: PoCL does not vectorise a scalar loop over columns but does
+// emit these as vectors. prev and cur are chunk buffers [channel][vertex][WIDTH]; a launch per
 // channel streams one channel's prev plane (vertices x 64 floats, ~9 MiB for the bunny), which
 // stays in cache. cur's rows outside A stay zero. The bounce is also added to the transport's
 // columns chunkStart..chunkStart+width, and each row's energy (sum over the chunk) is written for
-// the adaptive stop.
-__kernel void pprt_ir_channel(__global const uint* rowPtr, __global const uint* cols, __global const float* vals,
-                              __global const uint* rowVertex, uint rows, uint vertices, uint channel,
-                              __global const float* albedo, __global const float* prev, __global float* cur,
-                              __global float* transport, uint cells, uint chunkStart, uint width,
-                              __global float* energy) {
-  uint r = get_global_id(0);
-  if (r >= rows) return;
-  uint v = rowVertex[r];
-  uint begin = rowPtr[r], end = rowPtr[r + 1];
-  __global const float* src = prev + (ulong)channel * vertices * PPRT_IR_WIDTH;
-  float16 a0 = (float16)(0.0f), a1 = (float16)(0.0f), a2 = (float16)(0.0f), a3 = (float16)(0.0f);
-  for (uint e = begin; e < end; ++e) {
-    float w = vals[e];
-    __global const float* p = src + (ulong)cols[e] * PPRT_IR_WIDTH;
-    a0 += w * vload16(0, p);
-    a1 += w * vload16(1, p);
-    a2 += w * vload16(2, p);
-    a3 += w * vload16(3, p);
+// the adaptive stop. The second kernel sums each WIDTH-float row of a chunk buffer (the chunk of T0).
+#define PPRT_IR_KERNELS(CHANNEL, SUMS, WIDTH, VECS, SUM)                                                          \
+  __kernel void CHANNEL(__global const uint* rowPtr, __global const uint* cols, __global const float* vals,       \
+                        __global const uint* rowVertex, uint rows, uint vertices, uint channel,                   \
+                        __global const float* albedo, __global const float* prev, __global float* cur,            \
+                        __global float* transport, uint cells, uint chunkStart, uint width,                       \
+                        __global float* energy) {                                                                 \
+    uint r = get_global_id(0);                                                                                    \
+    if (r >= rows) return;                                                                                        \
+    uint v = rowVertex[r];                                                                                        \
+    uint begin = rowPtr[r], end = rowPtr[r + 1];                                                                  \
+    __global const float* src = prev + (ulong)channel * vertices * WIDTH;                                         \
+    VECS(PPRT_IR_ZERO)                                                                                            \
+    for (uint e = begin; e < end; ++e) {                                                                          \
+      float w = vals[e];                                                                                          \
+      __global const float* p = src + (ulong)cols[e] * WIDTH;                                                     \
+      VECS(PPRT_IR_FMA)                                                                                           \
+    }                                                                                                             \
+    float rho = albedo[3 * v + channel];                                                                          \
+    VECS(PPRT_IR_SCALE)                                                                                           \
+    __global float* dst = cur + ((ulong)channel * vertices + v) * WIDTH;                                          \
+    VECS(PPRT_IR_STORE)                                                                                           \
+    __global float* t = transport + ((ulong)channel * vertices + v) * cells + chunkStart;                         \
+    if (width == WIDTH) {                                                                                         \
+      VECS(PPRT_IR_ADD)                                                                                           \
+    } else {                                                                                                      \
+      for (uint k = 0; k < width; ++k) t[k] += dst[k];                                                            \
+    }                                                                                                             \
+    float16 s = SUM;                                                                                              \
+    float8 s8 = s.lo + s.hi;                                                                                      \
+    float4 s4 = s8.lo + s8.hi;                                                                                    \
+    energy[(ulong)channel * rows + r] = (s4.x + s4.y) + (s4.z + s4.w);                                            \
+  }                                                                                                               \
+  __kernel void SUMS(__global const float* buf, uint rows, __global float* out) {                                 \
+    uint r = get_global_id(0);                                                                                    \
+    if (r >= rows) return;                                                                                        \
+    __global const float* p = buf + (ulong)r * WIDTH;                                                             \
+    VECS(PPRT_IR_LOAD)                                                                                            \
+    float16 s = SUM;                                                                                              \
+    float8 s8 = s.lo + s.hi;                                                                                      \
+    float4 s4 = s8.lo + s8.hi;                                                                                    \
+    out[r] = (s4.x + s4.y) + (s4.z + s4.w);                                                                       \
   }
-  float rho = albedo[3 * v + channel];
-  a0 *= rho;
-  a1 *= rho;
-  a2 *= rho;
-  a3 *= rho;
-  __global float* dst = cur + ((ulong)channel * vertices + v) * PPRT_IR_WIDTH;
-  vstore16(a0, 0, dst);
-  vstore16(a1, 1, dst);
-  vstore16(a2, 2, dst);
-  vstore16(a3, 3, dst);
-  __global float* t = transport + ((ulong)channel * vertices + v) * cells + chunkStart;
-  if (width == PPRT_IR_WIDTH) {
-    vstore16(vload16(0, t) + a0, 0, t);
-    vstore16(vload16(1, t) + a1, 1, t);
-    vstore16(vload16(2, t) + a2, 2, t);
-    vstore16(vload16(3, t) + a3, 3, t);
-  } else {
-    for (uint k = 0; k < width; ++k) t[k] += dst[k];
-  }
-  float16 s = (a0 + a1) + (a2 + a3);
-  float8 s8 = s.lo + s.hi;
-  float4 s4 = s8.lo + s8.hi;
-  energy[(ulong)channel * rows + r] = (s4.x + s4.y) + (s4.z + s4.w);
-}
 
-// Sum of each PPRT_IR_WIDTH-float row of a chunk buffer (the energy of the chunk of T0).
-__kernel void pprt_row_sums(__global const float* buf, uint rows, __global float* out) {
-  uint r = get_global_id(0);
-  if (r >= rows) return;
-  __global const float* p = buf + (ulong)r * PPRT_IR_WIDTH;
-  float16 s = (vload16(0, p) + vload16(1, p)) + (vload16(2, p) + vload16(3, p));
-  float8 s8 = s.lo + s.hi;
-  float4 s4 = s8.lo + s8.hi;
-  out[r] = (s4.x + s4.y) + (s4.z + s4.w);
-}
+PPRT_IR_KERNELS(pprt_ir_channel, pprt_row_sums, 64, PPRT_IR_VECS_64, PPRT_IR_SUM_64)
+PPRT_IR_KERNELS(pprt_ir_channel_16, pprt_row_sums_16, 16, PPRT_IR_VECS_16, PPRT_IR_SUM_16)

@@ -188,10 +188,10 @@ int64_t estimateBakeBytes(const SceneData& scene, const BakeOptions& o, double o
     for (int r = 0; r <= o.level; ++r) {
       Level L = level(r);
       tables += L.tables;
-      // Tracing level r: level r-1's visibility (its rays are reused), its transport and, with
-      // overlap, its shading and the transport of level r-2.
+      // Tracing level r: level r-1's I (its rays are reused), its transport and, with overlap,
+      // its IR chunk buffers (level r-1 is shaded meanwhile).
       double t = tracing(L) + heldVisibility(prev) + prev.T;
-      if (o.overlap != 0 && r > 0) t += prev.C + prev.T / 4;
+      if (o.overlap != 0 && r > 0) t += prev.C;
       peak = std::max(peak, t);
       if (r == o.level) {
         // The last level: its own I and the previous transport released before it is shaded.
@@ -302,7 +302,10 @@ void addInterreflections(const std::shared_ptr<ClDevice>& dev, const SceneData& 
   cl_mem vals = inputBuffer(ctx, A.vals, bVals);
   cl_mem rowVertex = inputBuffer(ctx, A.rowVertex, bRowVertex);
   const uint32_t rows = uint32_t(A.rows());
-  const size_t chunkBytes = size_t(channels) * nv * kIrWidth * sizeof(float);
+  // Chunks of 64 cells; a level of at most 16 cells (level 0) takes the 16-wide kernels, which give
+  // the same bits with a quarter of the work (kernels/ir.cl).
+  const uint32_t chunkWidth = cells <= 16 ? 16u : uint32_t(kIrWidth);
+  const size_t chunkBytes = size_t(channels) * nv * chunkWidth * sizeof(float);
   ClBuffer p0(ctx, CL_MEM_READ_WRITE, chunkBytes), q1(ctx, CL_MEM_READ_WRITE, chunkBytes),
       q2(ctx, CL_MEM_READ_WRITE, chunkBytes);
   ClBuffer energy(ctx, CL_MEM_READ_WRITE, size_t(channels) * rows * sizeof(float));
@@ -311,8 +314,8 @@ void addInterreflections(const std::shared_ptr<ClDevice>& dev, const SceneData& 
   zeroBuffer(q, q1.mem, chunkBytes);
   zeroBuffer(q, q2.mem, chunkBytes);
   std::vector<float> hostEnergy(size_t(channels) * std::max(rows, nv));
-  cl_kernel kir = dev->kernel("pprt_ir_channel");
-  cl_kernel ksum = dev->kernel("pprt_row_sums");
+  cl_kernel kir = dev->kernel(chunkWidth == 16 ? "pprt_ir_channel_16" : "pprt_ir_channel");
+  cl_kernel ksum = dev->kernel(chunkWidth == 16 ? "pprt_row_sums_16" : "pprt_row_sums");
   const uint32_t sumRows = channels * nv;
   auto sumFloats = [](const std::vector<float>& v, size_t n) {
     double s = 0;
@@ -324,16 +327,16 @@ void addInterreflections(const std::shared_ptr<ClDevice>& dev, const SceneData& 
     cb.live->bounce = 0;
     cb.live->bounceCap = o.bounces;
   }
-  const uint32_t nchunks = (cells + kIrWidth - 1) / kIrWidth;
+  const uint32_t nchunks = (cells + chunkWidth - 1) / chunkWidth;
   for (uint32_t c = 0; c < nchunks; ++c) {
-    const uint32_t start = c * kIrWidth, width = std::min<uint32_t>(kIrWidth, cells - start);
+    const uint32_t start = c * chunkWidth, width = std::min<uint32_t>(chunkWidth, cells - start);
     // The chunk of T0 (every vertex, every channel) into P0; columns past width must be zero (a
     // partial last chunk would otherwise see the previous chunk's columns in its energy sums).
-    if (width < uint32_t(kIrWidth) && c > 0) zeroBuffer(q, p0.mem, chunkBytes);
+    if (width < chunkWidth && c > 0) zeroBuffer(q, p0.mem, chunkBytes);
     size_t srcOrigin[3] = {start * sizeof(float), 0, 0}, dstOrigin[3] = {0, 0, 0};
     size_t region[3] = {width * sizeof(float), size_t(channels) * nv, 1};
     checkCL(clEnqueueCopyBufferRect(q, t->buffer, p0.mem, srcOrigin, dstOrigin, region, cells * sizeof(float), 0,
-                                    kIrWidth * sizeof(float), 0, 0, nullptr, nullptr),
+                                    chunkWidth * sizeof(float), 0, 0, nullptr, nullptr),
             "clEnqueueCopyBufferRect");
     setArgs(ksum, 0, p0.mem, sumRows, rowSums.mem);
     size_t gs = roundUp(sumRows, kRowGroup), ls = kRowGroup;

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <condition_variable>
 #include <limits>
 #include <exception>
 #include <mutex>
@@ -179,11 +180,20 @@ Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const 
     RTCIntersectContext ctx;
     std::vector<std::pair<uint32_t, float>> pairs;
     std::vector<CellRun> runs;
-    std::vector<CellHit> reusedHits, tracedHits;
-    std::vector<uint32_t> pending;
-    std::vector<Horizon> pendingSide;
+    // Per block: the rays to trace and the hits, each in (vertex, cell) order; vertex = index in the block.
+    struct PendingRay {
+      uint32_t vertex, cell;
+      Horizon side;
+    };
+    struct BlockHit {
+      uint32_t vertex;
+      CellHit hit;
+    };
+    std::vector<PendingRay> pending;
+    std::vector<BlockHit> reusedHits, tracedHits;
     std::vector<const CellLevel*> levels;
     for (int k = 0; k <= options.level; ++k) levels.push_back(&cellLevel(k));
+    auto normalOf = [&](size_t v) { return Vec3(nrm[3 * v], nrm[3 * v + 1], nrm[3 * v + 2]); };
     for (;;) {
       size_t b = nextBlock.fetch_add(1);
       if (b >= nblocks || cancelled.load(std::memory_order_relaxed)) return;
@@ -192,27 +202,24 @@ Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const 
       const size_t rangeBegin = options.vertexBegin, rangeEnd = std::min(nv, options.vertexEnd);
       blk.entryCount.assign(v1 - v0, 0);
       blk.straddleCount.assign(v1 - v0, 0);
+      pending.clear();
+      reusedHits.clear();
+      tracedHits.clear();
+      // 1. Per vertex, classify the cells: below the horizon (no ray), reused from the parent
+      // level, or to be traced.
       for (size_t v = v0; v < v1; ++v) {
-        Vec3 n(nrm[3 * v], nrm[3 * v + 1], nrm[3 * v + 2]);
+        const Vec3 n = normalOf(v);
         if ((!scene.referenced.empty() && !scene.referenced[v]) || dot(n, n) == 0) continue;
         if (v < rangeBegin || v >= rangeEnd) continue;
-        const Vec3 origin = bvh.origin(v);
+        const uint32_t local = uint32_t(v - v0);
         const OccludedEntry* pe = nullptr;
         const OccludedEntry* pend = nullptr;
         if (prev) {
           pe = prev->entries.data() + prev->rowStart[v];
           pend = prev->entries.data() + prev->rowStart[v + 1];
         }
-        uint32_t* mask = vis.occludedMask.data() + v * vis.wordsPerRow;
-        size_t firstEntry = blk.entries.size();
-        pairs.clear();
-        size_t firstStraddle = blk.straddleCells.size();
-        // 1. Classify the cells: below the horizon (no ray), reused from the parent level, or traced.
+        const size_t firstStraddle = blk.straddleCells.size();
         classifyCells(levels, options.level, n, runs);
-        pending.clear();
-        pendingSide.clear();
-        reusedHits.clear();
-        tracedHits.clear();
         for (const CellRun& run : runs) {
           if (run.side == Horizon::Straddles)
             for (uint32_t j = run.begin; j < run.end; ++j) blk.straddleCells.push_back(j);
@@ -225,76 +232,89 @@ Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const 
               // The same sample, moved the same way: the parent cell's ray is this cell's ray.
               const uint32_t parent = j / 4;
               while (pe < pend && pe->cell < parent) ++pe;
-              if (pe < pend && pe->cell == parent) reusedHits.push_back({j, pe->prim, pe->u, pe->v, run.side});
+              if (pe < pend && pe->cell == parent) reusedHits.push_back({local, {j, pe->prim, pe->u, pe->v, run.side}});
               ++blk.raysReused;
             } else {
-              pending.push_back(j);
-              pendingSide.push_back(run.side);
+              pending.push_back({local, j, run.side});
             }
           }
         }
-        // 2. Trace: 16-ray occlusion packets from the one origin (coherent), then a closest-hit
-        // query only for the blocked rays, which are the only ones whose hit point matters.
-        blk.raysTraced += int64_t(pending.size());
-        for (size_t i = 0; i < pending.size(); i += 16) {
-          alignas(64) int valid[16];
-          alignas(64) RTCRay16 packet;
-          Vec3 dirs[16];
-          for (int l = 0; l < 16; ++l) {
-            const bool on = i + size_t(l) < pending.size();
-            valid[l] = on ? -1 : 0;
-            dirs[l] = on ? traceDirection(cl.samples[pending[i + size_t(l)]], n) : n;
-            packet.org_x[l] = float(origin.x);
-            packet.org_y[l] = float(origin.y);
-            packet.org_z[l] = float(origin.z);
-            packet.dir_x[l] = float(dirs[l].x);
-            packet.dir_y[l] = float(dirs[l].y);
-            packet.dir_z[l] = float(dirs[l].z);
-            packet.tnear[l] = 0.0f;
-            packet.tfar[l] = std::numeric_limits<float>::infinity();
-            packet.mask[l] = 0xffffffffu;
-            packet.flags[l] = 0;
-            packet.time[l] = 0.0f;
-            packet.id[l] = 0;
-          }
-          rtcInitIntersectContext(&ctx);
-          rtcOccluded16(valid, bvh.handle(), &ctx, &packet);
-          for (int l = 0; l < 16; ++l) {
-            if (!valid[l] || packet.tfar[l] >= 0.0f) continue;  // tfar = -inf marks a blocked ray
-            RTCRayHit rh;
-            rh.ray.org_x = float(origin.x);
-            rh.ray.org_y = float(origin.y);
-            rh.ray.org_z = float(origin.z);
-            rh.ray.dir_x = float(dirs[l].x);
-            rh.ray.dir_y = float(dirs[l].y);
-            rh.ray.dir_z = float(dirs[l].z);
-            rh.ray.tnear = 0.0f;
-            rh.ray.tfar = std::numeric_limits<float>::infinity();
-            rh.ray.mask = 0xffffffffu;
-            rh.ray.flags = 0;
-            rh.ray.time = 0.0f;
-            rh.hit.geomID = RTC_INVALID_GEOMETRY_ID;
-            rh.hit.instID[0] = RTC_INVALID_GEOMETRY_ID;
-            rtcInitIntersectContext(&ctx);
-            rtcIntersect1(bvh.handle(), &ctx, &rh);
-            if (rh.hit.geomID == RTC_INVALID_GEOMETRY_ID) continue;  // grazing disagreement: treat as open
-            // One-sided surfaces, judged by the shading normal at the hit (DESIGN §1).
-            const uint32_t* t = tri + 3 * size_t(rh.hit.primID);
-            const double w0 = 1.0 - rh.hit.u - rh.hit.v;
-            Vec3 sn = Vec3(nrm[3 * t[0]], nrm[3 * t[0] + 1], nrm[3 * t[0] + 2]) * w0 +
-                      Vec3(nrm[3 * t[1]], nrm[3 * t[1] + 1], nrm[3 * t[1] + 2]) * double(rh.hit.u) +
-                      Vec3(nrm[3 * t[2]], nrm[3 * t[2] + 1], nrm[3 * t[2] + 2]) * double(rh.hit.v);
-            const uint32_t prim = dot(sn, dirs[l]) < 0 ? rh.hit.primID : kBackFace;
-            tracedHits.push_back({pending[i + size_t(l)], prim, rh.hit.u, rh.hit.v, pendingSide[i + size_t(l)]});
-          }
+        blk.straddleCount[local] = uint32_t(blk.straddleCells.size() - firstStraddle);
+      }
+      // 2. Trace the block's rays in 16-ray occlusion packets (mostly one origin, neighbouring
+      // directions; at coarse levels a packet spans several vertices, so it is still full), then a
+      // closest-hit query only for the blocked rays, the only ones whose hit point matters.
+      blk.raysTraced += int64_t(pending.size());
+      for (size_t i = 0; i < pending.size(); i += 16) {
+        alignas(64) int valid[16];
+        alignas(64) RTCRay16 packet;
+        Vec3 dirs[16], origins[16];
+        for (int l = 0; l < 16; ++l) {
+          const bool on = i + size_t(l) < pending.size();
+          const PendingRay& pr = pending[on ? i + size_t(l) : i];
+          const size_t v = v0 + pr.vertex;
+          const Vec3 n = normalOf(v);
+          valid[l] = on ? -1 : 0;
+          origins[l] = bvh.origin(v);
+          dirs[l] = on ? traceDirection(cl.samples[pr.cell], n) : n;
+          packet.org_x[l] = float(origins[l].x);
+          packet.org_y[l] = float(origins[l].y);
+          packet.org_z[l] = float(origins[l].z);
+          packet.dir_x[l] = float(dirs[l].x);
+          packet.dir_y[l] = float(dirs[l].y);
+          packet.dir_z[l] = float(dirs[l].z);
+          packet.tnear[l] = 0.0f;
+          packet.tfar[l] = std::numeric_limits<float>::infinity();
+          packet.mask[l] = 0xffffffffu;
+          packet.flags[l] = 0;
+          packet.time[l] = 0.0f;
+          packet.id[l] = 0;
         }
-        // 3. Emit I (sorted by cell: the reused and traced hits are each in cell order), the mask and
-        // the row of A.
-        size_t ri = 0, ti = 0;
-        while (ri < reusedHits.size() || ti < tracedHits.size()) {
-          const bool takeReused =
-              ti == tracedHits.size() || (ri < reusedHits.size() && reusedHits[ri].cell < tracedHits[ti].cell);
-          const CellHit& h = takeReused ? reusedHits[ri++] : tracedHits[ti++];
+        rtcInitIntersectContext(&ctx);
+        rtcOccluded16(valid, bvh.handle(), &ctx, &packet);
+        for (int l = 0; l < 16; ++l) {
+          if (!valid[l] || packet.tfar[l] >= 0.0f) continue;  // tfar = -inf marks a blocked ray
+          RTCRayHit rh;
+          rh.ray.org_x = float(origins[l].x);
+          rh.ray.org_y = float(origins[l].y);
+          rh.ray.org_z = float(origins[l].z);
+          rh.ray.dir_x = float(dirs[l].x);
+          rh.ray.dir_y = float(dirs[l].y);
+          rh.ray.dir_z = float(dirs[l].z);
+          rh.ray.tnear = 0.0f;
+          rh.ray.tfar = std::numeric_limits<float>::infinity();
+          rh.ray.mask = 0xffffffffu;
+          rh.ray.flags = 0;
+          rh.ray.time = 0.0f;
+          rh.hit.geomID = RTC_INVALID_GEOMETRY_ID;
+          rh.hit.instID[0] = RTC_INVALID_GEOMETRY_ID;
+          rtcInitIntersectContext(&ctx);
+          rtcIntersect1(bvh.handle(), &ctx, &rh);
+          if (rh.hit.geomID == RTC_INVALID_GEOMETRY_ID) continue;  // grazing disagreement: treat as open
+          // One-sided surfaces, judged by the shading normal at the hit (DESIGN §1).
+          const uint32_t* t = tri + 3 * size_t(rh.hit.primID);
+          const double w0 = 1.0 - rh.hit.u - rh.hit.v;
+          Vec3 sn = normalOf(t[0]) * w0 + normalOf(t[1]) * double(rh.hit.u) + normalOf(t[2]) * double(rh.hit.v);
+          const uint32_t prim = dot(sn, dirs[l]) < 0 ? rh.hit.primID : kBackFace;
+          const PendingRay& pr = pending[i + size_t(l)];
+          tracedHits.push_back({pr.vertex, {pr.cell, prim, rh.hit.u, rh.hit.v, pr.side}});
+        }
+      }
+      // 3. Per vertex: emit I (sorted by cell: the reused and traced hits are each in (vertex, cell)
+      // order), the mask and the row of A.
+      size_t ri = 0, ti = 0;
+      for (size_t v = v0; v < v1; ++v) {
+        const uint32_t local = uint32_t(v - v0);
+        const Vec3 n = normalOf(v);
+        uint32_t* mask = vis.occludedMask.data() + v * vis.wordsPerRow;
+        const size_t firstEntry = blk.entries.size();
+        pairs.clear();
+        for (;;) {
+          const bool haveReused = ri < reusedHits.size() && reusedHits[ri].vertex == local;
+          const bool haveTraced = ti < tracedHits.size() && tracedHits[ti].vertex == local;
+          if (!haveReused && !haveTraced) break;
+          const bool takeReused = haveReused && (!haveTraced || reusedHits[ri].hit.cell < tracedHits[ti].hit.cell);
+          const CellHit& h = takeReused ? reusedHits[ri++].hit : tracedHits[ti++].hit;
           const uint32_t j = h.cell;
           mask[j >> 5] |= 1u << (j & 31);
           ++blk.occludedRays;
@@ -312,8 +332,7 @@ Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const 
           pairs.emplace_back(t[1], w * h.u);
           pairs.emplace_back(t[2], w * h.v);
         }
-        blk.entryCount[v - v0] = uint32_t(blk.entries.size() - firstEntry);
-        blk.straddleCount[v - v0] = uint32_t(blk.straddleCells.size() - firstStraddle);
+        blk.entryCount[local] = uint32_t(blk.entries.size() - firstEntry);
         if (!pairs.empty()) {
           // Merge duplicates: many rays of a vertex hit the same triangles.
           blk.A.nnzBeforeMerge += int64_t(pairs.size());
@@ -355,13 +374,22 @@ Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const 
   std::vector<std::thread> pool;
   for (int t = 1; t < nthreads; ++t) pool.emplace_back(work);
   if (options.progress) {
-    // The calling thread reports progress while the pool traces.
-    std::atomic<bool> finished{false};
+    // The calling thread reports progress while the pool traces, every 20 ms, and is woken as soon
+    // as the last worker finishes (a plain sleep would add up to 20 ms to every level).
+    std::mutex doneLock;
+    std::condition_variable doneSignal;
+    bool finished = false;
     std::thread last([&] {
       work();
+      std::lock_guard<std::mutex> g(doneLock);
       finished = true;
+      doneSignal.notify_one();
     });
-    while (!finished.load()) {
+    for (;;) {
+      {
+        std::unique_lock<std::mutex> g(doneLock);
+        if (finished) break;
+      }
       bool keepGoing = false;
       try {
         keepGoing = options.progress(verticesDone.load(), int64_t(nv));
@@ -372,7 +400,8 @@ Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const 
         cancelled = true;
         break;
       }
-      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+      std::unique_lock<std::mutex> g(doneLock);
+      doneSignal.wait_for(g, std::chrono::milliseconds(20), [&] { return finished; });
     }
     last.join();
   } else {
