@@ -13,6 +13,7 @@
 #include <cerrno>
 #include <cstdio>
 #include <cstring>
+#include <future>
 #include <limits>
 #include <thread>
 #include <vector>
@@ -319,15 +320,51 @@ void writeTransportFile(const std::string& path, const TransportFile& file) {
   writeAtomically(path, [&](const std::string& tmp) {
     OutFile out(tmp, path);
     out.write(header, kHeaderBytes);
-    // Blocks are compressed a few at a time in parallel (zlib is the slowest step of a save) and
-    // written in order, so the file does not depend on the thread count.
+    // Blocks are compressed a few at a time in parallel (compression is the slowest step of a
+    // save) and written in order, so the file does not depend on the thread count; a batch is
+    // written by a helper thread while the next one is compressed (two sets of buffers).
     const size_t workers = std::max<size_t>(1, std::min<size_t>(4, std::thread::hardware_concurrency()));
-    std::vector<std::vector<unsigned char>> packed(workers), swapped(workers);
-    std::vector<uLongf> packedBytes(workers);
-    std::vector<uint32_t> crcs(workers);
-    std::vector<int> rcs(workers);
-    for (size_t first = 0; first < jobs.size(); first += workers) {
+    struct Batch {
+      std::vector<std::vector<unsigned char>> packed, swapped;
+      std::vector<uLongf> packedBytes;
+      std::vector<uint32_t> crcs;
+      std::vector<int> rcs;
+      size_t first = 0, n = 0;
+    };
+    Batch sets[2];
+    for (Batch& b : sets) {
+      b.packed.resize(workers);
+      b.swapped.resize(workers);
+      b.packedBytes.resize(workers);
+      b.crcs.resize(workers);
+      b.rcs.resize(workers);
+    }
+    auto writeBatch = [&](Batch& b) {
+      for (size_t k = 0; k < b.n; ++k) {
+        if (b.rcs[k] != Z_OK)
+          fail(b.rcs[k] == Z_MEM_ERROR ? PPRT_ERROR_OUT_OF_MEMORY : PPRT_ERROR_IO,
+               path + ": zlib compression failed (" + std::to_string(b.rcs[k]) + ")");
+        unsigned char bh[kBlockHeaderBytes];
+        putU32(bh, jobs[b.first + k].section->tag);
+        putU64(bh + 4, jobs[b.first + k].raw);
+        putU64(bh + 12, b.packedBytes[k]);
+        putU32(bh + 20, b.crcs[k]);
+        out.write(bh, sizeof bh);
+        out.write(b.packed[k].data(), b.packedBytes[k]);
+      }
+    };
+    std::future<void> writing;
+    size_t batchIndex = 0;
+    for (size_t first = 0; first < jobs.size(); first += workers, ++batchIndex) {
       const size_t n = std::min(workers, jobs.size() - first);
+      Batch& batch = sets[batchIndex % 2];  // its previous writer finished before the last one started
+      batch.first = first;
+      batch.n = n;
+      auto& packed = batch.packed;
+      auto& swapped = batch.swapped;
+      auto& packedBytes = batch.packedBytes;
+      auto& crcs = batch.crcs;
+      auto& rcs = batch.rcs;
       auto compressOne = [&](size_t k) {
         const BlockJob& job = jobs[first + k];
         const unsigned char* src = job.section->data + job.offset;
@@ -368,19 +405,10 @@ void writeTransportFile(const std::string& path, const TransportFile& file) {
       for (size_t k = 1; k < n; ++k) pool.emplace_back(compressOne, k);
       compressOne(0);
       for (auto& t : pool) t.join();
-      for (size_t k = 0; k < n; ++k) {
-        if (rcs[k] != Z_OK)
-          fail(rcs[k] == Z_MEM_ERROR ? PPRT_ERROR_OUT_OF_MEMORY : PPRT_ERROR_IO,
-               path + ": zlib compression failed (" + std::to_string(rcs[k]) + ")");
-        unsigned char bh[kBlockHeaderBytes];
-        putU32(bh, jobs[first + k].section->tag);
-        putU64(bh + 4, jobs[first + k].raw);
-        putU64(bh + 12, packedBytes[k]);
-        putU32(bh + 20, crcs[k]);
-        out.write(bh, sizeof bh);
-        out.write(packed[k].data(), packedBytes[k]);
-      }
+      if (writing.valid()) writing.get();  // the previous batch is on disk (or its error rethrown)
+      writing = std::async(std::launch::async, [&writeBatch, &batch] { writeBatch(batch); });
     }
+    if (writing.valid()) writing.get();
     out.close();
   });
 }

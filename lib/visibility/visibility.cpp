@@ -1,6 +1,7 @@
 #include "visibility/visibility.h"
 
 #include <algorithm>
+#include <cmath>
 #include <chrono>
 #include <condition_variable>
 #include <limits>
@@ -90,6 +91,7 @@ namespace {
 using Block = VisibilityBlock;
 
 constexpr size_t kBlockVertices = 64;
+const double kSinHorizonLift = std::sin(kHorizonLift);  // traceDirection moves samples below this
 
 // An occluded cell of one vertex, and where the cell lies relative to its horizon.
 struct CellHit {
@@ -194,6 +196,7 @@ Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const 
     std::vector<const CellLevel*> levels;
     for (int k = 0; k <= options.level; ++k) levels.push_back(&cellLevel(k));
     auto normalOf = [&](size_t v) { return Vec3(nrm[3 * v], nrm[3 * v + 1], nrm[3 * v + 2]); };
+    Vec3 blockNormals[kBlockVertices], blockOrigins[kBlockVertices];
     for (;;) {
       size_t b = nextBlock.fetch_add(1);
       if (b >= nblocks || cancelled.load(std::memory_order_relaxed)) return;
@@ -205,6 +208,10 @@ Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const 
       pending.clear();
       reusedHits.clear();
       tracedHits.clear();
+      for (size_t v = v0; v < v1; ++v) {
+        blockNormals[v - v0] = normalOf(v);
+        blockOrigins[v - v0] = bvh.origin(v);
+      }
       // 1. Per vertex, classify the cells: below the horizon (no ray), reused from the parent
       // level, or to be traced.
       for (size_t v = v0; v < v1; ++v) {
@@ -252,11 +259,16 @@ Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const 
         for (int l = 0; l < 16; ++l) {
           const bool on = i + size_t(l) < pending.size();
           const PendingRay& pr = pending[on ? i + size_t(l) : i];
-          const size_t v = v0 + pr.vertex;
-          const Vec3 n = normalOf(v);
+          const Vec3& n = blockNormals[pr.vertex];
           valid[l] = on ? -1 : 0;
-          origins[l] = bvh.origin(v);
-          dirs[l] = on ? traceDirection(cl.samples[pr.cell], n) : n;
+          origins[l] = blockOrigins[pr.vertex];
+          if (on) {
+            // Most samples are well above the horizon and traced as they are.
+            const Vec3& sample = cl.samples[pr.cell];
+            dirs[l] = dot(sample, n) >= kSinHorizonLift ? sample : traceDirection(sample, n);
+          } else {
+            dirs[l] = n;
+          }
           packet.org_x[l] = float(origins[l].x);
           packet.org_y[l] = float(origins[l].y);
           packet.org_z[l] = float(origins[l].z);
