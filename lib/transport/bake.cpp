@@ -490,6 +490,7 @@ BakeResult runBake(const std::shared_ptr<ClDevice>& dev, const std::shared_ptr<c
     }
   }
   std::future<std::shared_ptr<Visibility>> nextVis;
+  std::future<void> checkpointWrite;
   for (int level = first; level <= o.level; ++level) {
     std::shared_ptr<Visibility> previous = vis;
     if (nextVis.valid()) {
@@ -554,9 +555,16 @@ BakeResult runBake(const std::shared_ptr<ClDevice>& dev, const std::shared_ptr<c
     // Published and not the last: the caller retained it if it wanted it.
     result.transport.reset();
     t.reset();
-    // Published: checkpoint this level's rays so a killed bake resumes at level + 1.
-    if (checkpoints) writeCheckpoint(checkpointPath(o.checkpoint, level), *vis, fingerprint);
+    // Published: checkpoint this level's rays so a killed bake resumes at level + 1; written while
+    // the next level is traced (it only reads I, as the trace does).
+    if (checkpoints) {
+      if (checkpointWrite.valid()) checkpointWrite.get();
+      std::shared_ptr<const Visibility> done = vis;
+      const std::string path = checkpointPath(o.checkpoint, level);
+      checkpointWrite = std::async(std::launch::async, [done, path, fingerprint] { writeCheckpoint(path, *done, fingerprint); });
+    }
   }
+  if (checkpointWrite.valid()) checkpointWrite.get();
   if (checkpoints)
     for (int r = 0; r < o.level; ++r) std::remove(checkpointPath(o.checkpoint, r).c_str());
   if (!o.reuseRays) vis.reset();
