@@ -26,13 +26,16 @@
 // channel streams one channel's prev plane (vertices x 64 floats, ~9 MiB for the bunny), which
 // stays in cache. cur's rows outside A stay zero. The bounce is also added to the transport's
 // columns chunkStart..chunkStart+width, and each row's energy (sum over the chunk) is written for
-// the adaptive stop. The second kernel sums each WIDTH-float row of a chunk buffer (the chunk of T0).
-#define PPRT_IR_KERNELS(CHANNEL, SUMS, WIDTH, VECS, SUM)                                                          \
+// the adaptive stop. Chunk buffers hold vertex rows by slot: cols[] are slots, rowVertex[r] is the
+// row's vertex (albedo, transport) and rowSlot[r] its slot (cur). The second kernel sums each
+// WIDTH-float row of a chunk buffer (the chunk of T0); the third gathers that chunk from the
+// transport into slot order (slot i = vertex order[i]), zero past width.
+#define PPRT_IR_KERNELS(CHANNEL, SUMS, GATHER, WIDTH, VECS, SUM)                                                          \
   __kernel void CHANNEL(__global const uint* rowPtr, __global const uint* cols, __global const float* vals,       \
                         __global const uint* rowVertex, uint rows, uint vertices, uint channel,                   \
                         __global const float* albedo, __global const float* prev, __global float* cur,            \
                         __global float* transport, uint cells, uint chunkStart, uint width,                       \
-                        __global float* energy) {                                                                 \
+                        __global float* energy, __global const uint* rowSlot) {                                   \
     uint r = get_global_id(0);                                                                                    \
     if (r >= rows) return;                                                                                        \
     uint v = rowVertex[r];                                                                                        \
@@ -46,7 +49,7 @@
     }                                                                                                             \
     float rho = albedo[3 * v + channel];                                                                          \
     VECS(PPRT_IR_SCALE)                                                                                           \
-    __global float* dst = cur + ((ulong)channel * vertices + v) * WIDTH;                                          \
+    __global float* dst = cur + ((ulong)channel * vertices + rowSlot[r]) * WIDTH;                                 \
     VECS(PPRT_IR_STORE)                                                                                           \
     __global float* t = transport + ((ulong)channel * vertices + v) * cells + chunkStart;                         \
     if (width == WIDTH) {                                                                                         \
@@ -68,7 +71,16 @@
     float8 s8 = s.lo + s.hi;                                                                                      \
     float4 s4 = s8.lo + s8.hi;                                                                                    \
     out[r] = (s4.x + s4.y) + (s4.z + s4.w);                                                                       \
+  }                                                                                                               \
+  __kernel void GATHER(__global const float* transport, uint cells, uint chunkStart, uint width,                  \
+                       __global const uint* order, uint vertices, uint rows, __global float* chunk) {             \
+    uint r = get_global_id(0);                                                                                    \
+    if (r >= rows) return;                                                                                        \
+    uint channel = r / vertices, slot = r - channel * vertices;                                                   \
+    __global const float* src = transport + ((ulong)channel * vertices + order[slot]) * cells + chunkStart;       \
+    __global float* dst = chunk + (ulong)r * WIDTH;                                                               \
+    for (uint k = 0; k < WIDTH; ++k) dst[k] = k < width ? src[k] : 0.0f;                                          \
   }
 
-PPRT_IR_KERNELS(pprt_ir_channel, pprt_row_sums, 64, PPRT_IR_VECS_64, PPRT_IR_SUM_64)
-PPRT_IR_KERNELS(pprt_ir_channel_16, pprt_row_sums_16, 16, PPRT_IR_VECS_16, PPRT_IR_SUM_16)
+PPRT_IR_KERNELS(pprt_ir_channel, pprt_row_sums, pprt_gather_chunk, 64, PPRT_IR_VECS_64, PPRT_IR_SUM_64)
+PPRT_IR_KERNELS(pprt_ir_channel_16, pprt_row_sums_16, pprt_gather_chunk_16, 16, PPRT_IR_VECS_16, PPRT_IR_SUM_16)

@@ -373,6 +373,7 @@ void RowIr::run(const float* prev, const std::vector<uint32_t>& widths, uint64_t
     setArg(k, 12, start);
     setArg(k, 13, width);
     setArg(k, 14, energyBuf);
+    setArg(k, 15, rowVertex_);  // chunk rows by vertex: slot = vertex
     size_t offset = size_t(r0), global = (n + 63) / 64 * 64, local = 64;
     for (uint32_t cc = 0; cc < channels_; ++cc) {
       setArg(k, 6, cc);

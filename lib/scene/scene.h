@@ -22,6 +22,9 @@ struct SceneData {
   bool fileNormals = false;           // normals came from the file
   bool fileColors = false;            // albedo came from per-vertex colours in the file
   std::string source;                 // the path, or "<arrays>"
+  // The vertices in Morton order of their positions (spatialOrder[slot] = vertex): IR keeps its
+  // per-vertex rows in this order, so rows of nearby surfaces are near in memory. Empty = identity.
+  std::vector<uint32_t> spatialOrder;
   size_t vertexCount() const { return positions.size() / 3; }
   size_t triangleCount() const { return triangles.size() / 3; }
   // Bounding box diagonal of the referenced vertices (the scale for ray offsets).
@@ -40,5 +43,7 @@ SceneData sceneFromArrays(const float* positions, size_t vertexCount, const uint
 
 // Area-weighted vertex normals of the kept triangles; unreferenced vertices get (0,0,0).
 void computeNormals(SceneData& scene);
+// Fills scene.spatialOrder (the loaders do).
+void computeSpatialOrder(SceneData& scene);
 
 } // namespace pprt

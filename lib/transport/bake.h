@@ -103,7 +103,9 @@ std::shared_ptr<Transport> shadeVisibility(const std::shared_ptr<ClDevice>& devi
 // straddle lists) before IR allocates its buffers: T0 = DS, then T += the bounces through A.
 std::shared_ptr<Transport> shadeDirect(const std::shared_ptr<ClDevice>& device, const SceneData& scene,
                                        const struct Visibility& vis, uint32_t channels, LevelReport& report);
-void addInterreflections(const std::shared_ptr<ClDevice>& device, const SceneData& scene, const struct SparseRows& A,
+// A's columns are renamed in place (to the chunk slots of scene.spatialOrder): the caller passes a
+// copy, or an A it is done with.
+void addInterreflections(const std::shared_ptr<ClDevice>& device, const SceneData& scene, struct SparseRows& A,
                          int level, const BakeOptions& options, uint32_t channels, Transport& transport,
                          LevelReport& report, const BakeCallbacks& callbacks);
 
