@@ -26,10 +26,22 @@ struct LevelWriter {
   pprt::DeviceRef* dev;
   pprt::EnvironmentRef* env;
   Progress* progress;
+  std::string error;  // what went wrong in onLevel (no exception may cross back into the library)
 };
+
+int onLevelUnchecked(LevelWriter* w, PPRTTransport transport, const PPRTLevelInfo* info);
 
 int onLevel(void* user, PPRTTransport transport, const PPRTLevelInfo* info) {
   auto* w = static_cast<LevelWriter*>(user);
+  try {
+    return onLevelUnchecked(w, transport, info);
+  } catch (const std::exception& e) {
+    w->error = e.what();
+    return 0;  // cancels the bake; runBake reports the error
+  }
+}
+
+int onLevelUnchecked(LevelWriter* w, PPRTTransport transport, const PPRTLevelInfo* info) {
   w->progress->finish();
   pprtRetainTransport(transport);
   pprt::TransportRef t(transport);
@@ -93,7 +105,9 @@ int runBake(BakeArgs& a) {
   const Clock::time_point bakeStart = Clock::now();
   pprt::check(pprtCommitBake(bake.get()), dev.get());
   PPRTTransport out = nullptr;
-  pprt::check(pprtExecuteBake(bake.get(), &out), dev.get());
+  const PPRTError executed = pprtExecuteBake(bake.get(), &out);
+  if (!writer.error.empty()) throw std::runtime_error(writer.error);
+  pprt::check(executed, dev.get());
   pprt::TransportRef transport(out);
   const double bakeMs = msSince(bakeStart);
   progress.finish();
