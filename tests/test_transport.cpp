@@ -233,6 +233,23 @@ TEST_CASE("results are bit-identical with 1 and 2 threads and across runs", "[tr
   CHECK(std::memcmp(b.data(), c.data(), b.size() * sizeof(float)) == 0);
 }
 
+TEST_CASE("the dense and the sorted merge of A's rows give the same operator", "[transport]") {
+  SceneData s = sphereOnPlane(true);
+  SceneBvh bvh(testDevice()->embree(), s);
+  VisibilityOptions o;
+  o.level = 3;
+  o.threads = 2;
+  Visibility dense = computeVisibility(s, bvh, o);
+  o.denseMergeMaxVertices = 0;
+  Visibility sorted = computeVisibility(s, bvh, o);
+  REQUIRE(dense.A.nnz() > 1000);
+  CHECK(dense.A.nnzBeforeMerge > int64_t(dense.A.nnz()));  // there was something to merge
+  CHECK(dense.A.rowVertex == sorted.A.rowVertex);
+  CHECK(dense.A.rowPtr == sorted.A.rowPtr);
+  CHECK(dense.A.cols == sorted.A.cols);
+  CHECK(std::memcmp(dense.A.vals.data(), sorted.A.vals.data(), dense.A.vals.size() * sizeof(float)) == 0);
+}
+
 TEST_CASE("skips: horizon cells are not traced, grey is one channel, unoccluded rows get no IR", "[transport][skip]") {
   SceneData s = sphereOnPlane(false);
   BakeOptions o;

@@ -197,6 +197,13 @@ Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const 
     for (int k = 0; k <= options.level; ++k) levels.push_back(&cellLevel(k));
     auto normalOf = [&](size_t v) { return Vec3(nrm[3 * v], nrm[3 * v + 1], nrm[3 * v + 2]); };
     Vec3 blockNormals[kBlockVertices], blockOrigins[kBlockVertices];
+    // A row of A merges its (column, weight) pairs per column, each column's weights summed in the
+    // order the pairs were made: a dense per-thread accumulator (no sort) for all but huge meshes,
+    // where a stable sort of the pairs gives the same sums.
+    const bool dense = nv <= options.denseMergeMaxVertices;
+    std::vector<double> rowAcc(dense ? nv : 0, 0.0);
+    std::vector<uint8_t> rowSeen(dense ? nv : 0, 0);
+    std::vector<uint32_t> rowCols;
     for (;;) {
       size_t b = nextBlock.fetch_add(1);
       if (b >= nblocks || cancelled.load(std::memory_order_relaxed)) return;
@@ -321,6 +328,20 @@ Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const 
         uint32_t* mask = vis.occludedMask.data() + v * vis.wordsPerRow;
         const size_t firstEntry = blk.entries.size();
         pairs.clear();
+        rowCols.clear();
+        int64_t rowPairs = 0;
+        auto addPair = [&](uint32_t col, float value) {
+          ++rowPairs;
+          if (!dense) {
+            pairs.emplace_back(col, value);
+            return;
+          }
+          if (!rowSeen[col]) {
+            rowSeen[col] = 1;
+            rowCols.push_back(col);
+          }
+          rowAcc[col] += value;
+        };
         for (;;) {
           const bool haveReused = ri < reusedHits.size() && reusedHits[ri].vertex == local;
           const bool haveTraced = ti < tracedHits.size() && tracedHits[ti].vertex == local;
@@ -340,23 +361,33 @@ Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const 
           const double F = h.side == Horizon::Above ? n.x * W[0] + n.y * W[1] + n.z * W[2] : clippedCosine(cl, j, n);
           const float w = float(F / kPi);
           const uint32_t* t = tri + 3 * size_t(h.prim);
-          pairs.emplace_back(t[0], w * (1.0f - h.u - h.v));
-          pairs.emplace_back(t[1], w * h.u);
-          pairs.emplace_back(t[2], w * h.v);
+          addPair(t[0], w * (1.0f - h.u - h.v));
+          addPair(t[1], w * h.u);
+          addPair(t[2], w * h.v);
         }
         blk.entryCount[local] = uint32_t(blk.entries.size() - firstEntry);
-        if (!pairs.empty()) {
+        if (rowPairs > 0) {
           // Merge duplicates: many rays of a vertex hit the same triangles.
-          blk.A.nnzBeforeMerge += int64_t(pairs.size());
-          std::sort(pairs.begin(), pairs.end(),
-                    [](const std::pair<uint32_t, float>& a, const std::pair<uint32_t, float>& b) { return a.first < b.first; });
+          blk.A.nnzBeforeMerge += rowPairs;
           blk.A.rowVertex.push_back(uint32_t(v));
-          for (size_t i = 0; i < pairs.size();) {
-            uint32_t col = pairs[i].first;
-            double sum = 0;
-            for (; i < pairs.size() && pairs[i].first == col; ++i) sum += pairs[i].second;
-            blk.A.cols.push_back(col);
-            blk.A.vals.push_back(float(sum));
+          if (dense) {
+            std::sort(rowCols.begin(), rowCols.end());
+            for (uint32_t col : rowCols) {
+              blk.A.cols.push_back(col);
+              blk.A.vals.push_back(float(rowAcc[col]));
+              rowAcc[col] = 0.0;
+              rowSeen[col] = 0;
+            }
+          } else {
+            std::stable_sort(pairs.begin(), pairs.end(), [](const std::pair<uint32_t, float>& a,
+                                                            const std::pair<uint32_t, float>& b) { return a.first < b.first; });
+            for (size_t i = 0; i < pairs.size();) {
+              const uint32_t col = pairs[i].first;
+              double sum = 0;
+              for (; i < pairs.size() && pairs[i].first == col; ++i) sum += pairs[i].second;
+              blk.A.cols.push_back(col);
+              blk.A.vals.push_back(float(sum));
+            }
           }
           blk.A.rowPtr.push_back(uint32_t(blk.A.cols.size()));
         }

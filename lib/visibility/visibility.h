@@ -74,6 +74,9 @@ struct VisibilityOptions {
   // Progress: (vertices done, total); return false to cancel (throws CANCELLED).
   std::function<bool(int64_t, int64_t)> progress;
   std::atomic<int64_t>* raysTraced = nullptr;  // optional: incremented as blocks finish
+  // Rows of A are merged with a dense per-thread accumulator up to this many vertices, by a stable
+  // sort above (the same sums; tests lower it to compare the two).
+  size_t denseMergeMaxVertices = size_t(4) << 20;
 };
 
 struct Visibility {
