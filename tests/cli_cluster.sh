@@ -86,6 +86,14 @@ expect_fault kill.log "rank 2 (pid" "was killed by signal 9" -- ../scene.ply --m
 dead=$(sed -n 's/.*rank 2 (pid \([0-9]*\) on .*killed by signal.*/\1/p' kill.log | head -1)
 [ -n "$dead" ] && grep -q "ranks .*2: pid $dead@" kill.log || { cat kill.log; fail "the roster does not map pid $dead to rank 2"; }
 if grep "was killed by signal" kill.log | grep -qv "rank 2 "; then cat kill.log; fail "a rank other than 2 was reported killed"; fi
+# Whatever levels the killed job wrote are whole and right, and --resume finishes the bake.
+test ! -e kill.pprt || fail "the killed run left a final output"
+for f in kill.L*.pprt; do
+  [ -e "$f" ] || continue
+  same "$f" "../ref.${f#kill.}"
+done
+mpi ../scene.ply "${opts[@]}" --mode v2 -o kill.pprt --resume
+same kill.pprt ../ref.pprt
 cd ..
 # The failed bad-task run left levels 0 and 1, intact; --resume finishes it with the same answer.
 test -s fault.L0.pprt && test -s fault.L1.pprt || fail "completed levels were not kept"
