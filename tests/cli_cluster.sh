@@ -94,6 +94,8 @@ for f in kill.L*.pprt; do
 done
 mpi ../scene.ply "${opts[@]}" --mode v2 -o kill.pprt --resume
 same kill.pprt ../ref.pprt
+# A level file the master was writing when it was killed is a stale temporary; the rerun removes it.
+if ls | grep -q '\.tmp\.'; then ls; fail "the resumed run left the killed run's temporary files"; fi
 cd ..
 # The failed bad-task run left levels 0 and 1, intact; --resume finishes it with the same answer.
 test -s fault.L0.pprt && test -s fault.L1.pprt || fail "completed levels were not kept"

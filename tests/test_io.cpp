@@ -1,6 +1,8 @@
 // The .pprt file and the radiance PLY (DESIGN §5): exact round trips, every kind of damage reported
 // by name, atomic writes.
 #include <catch2/catch.hpp>
+#include <sys/wait.h>
+#include <unistd.h>
 #include <zlib.h>
 
 #include <chrono>
@@ -375,6 +377,27 @@ TEST_CASE("writeAtomically leaves either the whole file or nothing", "[io]") {
   // A writer that writes nothing is an error too, not an empty file.
   CHECK_THROWS_AS(pprt::writeAtomically(dir + "/none.bin", [](const std::string&) {}), pprt::Error);
   CHECK(listDir(dir) == std::vector<std::string>{"out.bin"});
+}
+
+TEST_CASE("writeAtomically removes the temporaries of killed writers of the same file", "[io]") {
+  std::string dir = pprt_test::tempDir();
+  std::string path = dir + "/out.bin";
+  // A pid that has exited: a child reaped before its number is used.
+  pid_t dead = fork();
+  REQUIRE(dead >= 0);
+  if (dead == 0) _exit(0);
+  waitpid(dead, nullptr, 0);
+  const std::string stale = path + ".tmp." + std::to_string(dead) + ".0";
+  const std::string live = path + ".tmp." + std::to_string(getppid()) + ".0";  // a running process
+  const std::string other = dir + "/other.bin.tmp." + std::to_string(dead) + ".0";  // another target
+  writeFile(stale, "half");
+  writeFile(live, "in progress");
+  writeFile(other, "half");
+  pprt::writeAtomically(path, [](const std::string& tmp) { writeFile(tmp, "complete"); });
+  CHECK(readFile(path) == "complete");
+  CHECK(!fs::exists(stale));
+  CHECK(fs::exists(live));
+  CHECK(fs::exists(other));
 }
 
 TEST_CASE("radiance PLY is parseable and round-trips its values", "[io]") {

@@ -3,7 +3,9 @@
 // anything is allocated, so a corrupt or hostile file costs an error message, not gigabytes.
 #include "io/pprt_file.h"
 
+#include <dirent.h>
 #include <fcntl.h>
+#include <signal.h>
 #include <sys/stat.h>
 #include <unistd.h>
 #include <zlib.h>
@@ -254,8 +256,48 @@ size_t setTransportBlockBytes(size_t bytes) {
   return gBlockBytes.exchange(bytes);
 }
 
+namespace {
+
+// Whether process pid still runs on this host: it exists and is not a zombie (a killed writer whose
+// parent died too may stay a zombie for a long time if nobody reaps orphans).
+bool processRuns(long pid) {
+  if (::kill(pid_t(pid), 0) != 0) return errno != ESRCH;
+  FILE* f = std::fopen(("/proc/" + std::to_string(pid) + "/stat").c_str(), "r");
+  if (!f) return true;
+  char buf[512] = {0};
+  const size_t n = std::fread(buf, 1, sizeof buf - 1, f);
+  std::fclose(f);
+  const char* paren = std::strrchr(buf, ')');  // "pid (comm) S ...": the state follows the name
+  if (!paren || paren + 2 >= buf + n) return true;
+  return paren[2] != 'Z' && paren[2] != 'X';
+}
+
+// Temporary files of this target left by a writer that was killed (SIGKILL cannot be caught):
+// "<name>.tmp.<pid>.<n>" whose pid no longer runs on this host. Removed before the next write, so a
+// killed bake leaves no half-written file behind once it is rerun or resumed.
+void removeStaleTemporaries(const std::string& path) {
+  const size_t slash = path.find_last_of('/');
+  const std::string dir = slash == std::string::npos ? "." : (slash == 0 ? "/" : path.substr(0, slash));
+  const std::string prefix = (slash == std::string::npos ? path : path.substr(slash + 1)) + ".tmp.";
+  DIR* d = ::opendir(dir.c_str());
+  if (!d) return;
+  while (dirent* e = ::readdir(d)) {
+    const std::string name = e->d_name;
+    if (name.compare(0, prefix.size(), prefix) != 0) continue;
+    const char* p = name.c_str() + prefix.size();
+    char* end = nullptr;
+    const long pid = std::strtol(p, &end, 10);
+    if (end == p || *end != '.' || pid <= 0 || pid == long(::getpid())) continue;
+    if (!processRuns(pid)) ::unlink((dir + "/" + name).c_str());
+  }
+  ::closedir(d);
+}
+
+}  // namespace
+
 void writeAtomically(const std::string& path, const std::function<void(const std::string& tmpPath)>& write) {
   static std::atomic<uint64_t> counter{0};
+  removeStaleTemporaries(path);
   // Same folder as the target, so the rename is atomic (one file system); pid + counter keep
   // concurrent writers (threads, processes, MPI ranks) apart.
   const std::string tmp = path + ".tmp." + std::to_string(::getpid()) + "." + std::to_string(counter++);
