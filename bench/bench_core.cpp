@@ -3,6 +3,7 @@
 // the machine's ceilings: raw Embree throughput for the same rays (rtcIntersect1 and rtcOccluded1
 // over the same origins and directions, no bookkeeping) and a STREAM-triad memory bandwidth, with
 // the fraction of each that the DS/IR stages reach.
+#include <sys/stat.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -160,10 +161,10 @@ int main(int argc, char** argv) {
     if (out)
       std::fprintf(out, "level,cells,channels,rays_traced,occluded_fraction,trace_ms,embree_intersect_mrays,embree_occluded_mrays,"
                         "trace_vs_raw_intersect,ds_ms,ir_ms,ir_nnz,ir_bounces,ir_gbs,ir_fraction_of_stream,bake_ms,"
-                        "transport_mib,peak_rss_mib,stream_gbs\n");
-    std::printf("%5s %6s %10s %6s %9s %9s %9s %6s %8s %8s %9s %6s %8s %9s %9s %9s\n", "level", "cells", "rays", "occl%",
-                "trace ms", "raw Mr/s", "occ Mr/s", "x raw", "DS ms", "IR ms", "IR nnz", "IR GB/s", "%STREAM", "bake ms",
-                "T MiB", "peak MiB");
+                        "save_ms,bake_and_save_ms,file_mib,transport_mib,peak_rss_mib,stream_gbs\n");
+    std::printf("%5s %6s %10s %6s %9s %9s %9s %6s %8s %8s %9s %6s %8s %9s %8s %9s %9s %9s\n", "level", "cells", "rays",
+                "occl%", "trace ms", "raw Mr/s", "occ Mr/s", "x raw", "DS ms", "IR ms", "IR nnz", "IR GB/s", "%STREAM",
+                "bake ms", "save ms", "+save ms", "T MiB", "peak MiB");
     for (int level = lo; level <= hi; ++level) {
       double ri = 0, ro = 0;
       int64_t rays = 0;
@@ -180,15 +181,24 @@ int main(int argc, char** argv) {
       double irBytes = double(l.nnz) * double(l.cells) * 4.0 * l.channels * std::max(l.bouncesRun, 1);
       double irGbs = l.irMs > 0 ? irBytes / (l.irMs / 1e3) / 1e9 : 0;
       double occl = double(l.occludedRays) / std::max<double>(1, double(l.raysTraced + l.raysReused));
+      // The "loaded mesh to written transport": the bake, then the .pprt save.
+      const std::string file = "/tmp/pprt-bench-" + std::to_string(getpid()) + ".pprt";
+      Timer saveTimer;
+      saveTransport(*r.transport, file);
+      const double saveMs = saveTimer.ms();
+      struct stat st {};
+      const double fileMiB = ::stat(file.c_str(), &st) == 0 ? double(st.st_size) / 1048576.0 : 0.0;
+      std::remove(file.c_str());
       double peak = double(peakRssBytes()) / 1048576.0;
-      std::printf("%5d %6lld %10lld %6.2f %9.1f %9.1f %9.1f %6.2f %8.1f %8.1f %9lld %6.1f %8.1f %9.1f %9.1f %9.1f\n", level,
-                  (long long)l.cells, (long long)l.raysTraced, 100 * occl, l.traceMs, ri, ro, l.traceMs / rawMs, l.dsMs,
-                  l.irMs, (long long)l.nnz, irGbs, 100 * irGbs / gbs, l.publishedMs, l.transportBytes / 1048576.0, peak);
+      std::printf("%5d %6lld %10lld %6.2f %9.1f %9.1f %9.1f %6.2f %8.1f %8.1f %9lld %6.1f %8.1f %9.1f %8.1f %9.1f %9.1f %9.1f\n",
+                  level, (long long)l.cells, (long long)l.raysTraced, 100 * occl, l.traceMs, ri, ro, l.traceMs / rawMs,
+                  l.dsMs, l.irMs, (long long)l.nnz, irGbs, 100 * irGbs / gbs, l.publishedMs, saveMs, l.publishedMs + saveMs,
+                  l.transportBytes / 1048576.0, peak);
       if (out)
-        std::fprintf(out, "%d,%lld,%d,%lld,%.5f,%.2f,%.2f,%.2f,%.3f,%.2f,%.2f,%lld,%d,%.2f,%.4f,%.2f,%.2f,%.1f,%.2f\n", level,
-                     (long long)l.cells, l.channels, (long long)l.raysTraced, occl, l.traceMs, ri, ro, l.traceMs / rawMs,
-                     l.dsMs, l.irMs, (long long)l.nnz, l.bouncesRun, irGbs, irGbs / gbs, l.publishedMs,
-                     l.transportBytes / 1048576.0, peak, gbs);
+        std::fprintf(out, "%d,%lld,%d,%lld,%.5f,%.2f,%.2f,%.2f,%.3f,%.2f,%.2f,%lld,%d,%.2f,%.4f,%.2f,%.2f,%.2f,%.2f,%.2f,%.1f,%.2f\n",
+                     level, (long long)l.cells, l.channels, (long long)l.raysTraced, occl, l.traceMs, ri, ro,
+                     l.traceMs / rawMs, l.dsMs, l.irMs, (long long)l.nnz, l.bouncesRun, irGbs, irGbs / gbs, l.publishedMs,
+                     saveMs, l.publishedMs + saveMs, fileMiB, l.transportBytes / 1048576.0, peak, gbs);
     }
     if (out) {
       std::fclose(out);

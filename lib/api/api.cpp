@@ -558,23 +558,7 @@ PPRTError pprtSaveTransport(PPRTTransport transport, const char* path) {
   PPRT_TRY(deviceOf(transport))
   PPRT_CHECK_NULL(transport, "transport");
   PPRT_CHECK_NULL(path, "path");
-  const Transport& t = *transport->transport;
-  TransportFile f;
-  f.vertexCount = t.vertices;
-  f.level = t.level;
-  f.cellCount = t.cells;
-  f.channels = t.channels;
-  f.bounces = t.bounces;
-  f.positions = t.positions;
-  f.normals = t.normals;
-  f.triangles = t.triangles;
-  f.report = t.report;
-  // Written straight from the mapped device buffer: no second copy of the transport in memory.
-  t.withHostView([&](const float* data) {
-    f.transportView = data;
-    f.transportViewCount = t.floatCount();
-    writeTransportFile(path, f);
-  });
+  saveTransport(*transport->transport, path);
   PPRT_CATCH
 }
 

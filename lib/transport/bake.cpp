@@ -6,6 +6,7 @@
 #include <nlohmann/json.hpp>
 
 #include "core/sysinfo.h"
+#include "io/pprt_file.h"
 #include "progressive/checkpoint.h"
 #include "sphere/cells.h"
 #include "visibility/visibility.h"
@@ -612,6 +613,25 @@ BakeResult runBake(const std::shared_ptr<ClDevice>& dev, const std::shared_ptr<c
   result.reportJson = j.dump(2);
   if (result.transport) result.transport->report = result.reportJson;
   return result;
+}
+
+void saveTransport(const Transport& t, const std::string& path) {
+  TransportFile f;
+  f.vertexCount = t.vertices;
+  f.level = t.level;
+  f.cellCount = t.cells;
+  f.channels = t.channels;
+  f.bounces = t.bounces;
+  f.positions = t.positions;
+  f.normals = t.normals;
+  f.triangles = t.triangles;
+  f.report = t.report;
+  // No second copy of the transport in memory.
+  t.withHostView([&](const float* data) {
+    f.transportView = data;
+    f.transportViewCount = t.floatCount();
+    writeTransportFile(path, f);
+  });
 }
 
 void relight(const Transport& t, cl_mem light, size_t lightOffsetFloats, cl_mem out, size_t outOffsetFloats) {

@@ -115,6 +115,9 @@ BakeResult runBake(const std::shared_ptr<ClDevice>& device, const std::shared_pt
 // Peak memory a bake at this level is expected to need (transport, I, A, IR chunk buffers), bytes.
 int64_t estimateBakeBytes(const SceneData& scene, const BakeOptions& options, double occludedFraction = 0.25);
 
+// Writes the transport as a .pprt file (atomically), straight from the mapped device buffer.
+void saveTransport(const Transport& t, const std::string& path);
+
 // radiance[3 v + c] = sum_j T[c'][v][j] L[j][c], on the device.
 void relight(const Transport& t, cl_mem light, size_t lightOffsetFloats, cl_mem out, size_t outOffsetFloats);
 std::vector<float> relightHost(const Transport& t, const std::vector<float>& lightCells);
