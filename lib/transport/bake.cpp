@@ -244,8 +244,11 @@ std::shared_ptr<Transport> shadeDirect(const std::shared_ptr<ClDevice>& dev, con
   cl_mem straddleCells = inputBuffer(ctx, vis.straddleCells, bStraddleCells);
   cl_kernel kds = dev->kernel("pprt_ds");
   setArgs(kds, 0, t->buffer, cells, nv, channels, normals, albedo, vectorIrradiance, mask, vis.wordsPerRow);
-  size_t global[2] = {roundUp(cells, kDsGroup), nv};
-  size_t local[2] = {kDsGroup, 1};
+  // 64 cells x 1 vertex per work-group; levels with fewer cells (0: 6, 1: 24) take 8 x 8, or
+  // most of each group would be idle padding. Two fixed shapes: PoCL compiles one per shape.
+  const size_t groupCells = cells >= kDsGroup ? kDsGroup : 8, groupVertices = kDsGroup / groupCells;
+  size_t global[2] = {roundUp(cells, groupCells), roundUp(nv, groupVertices)};
+  size_t local[2] = {groupCells, groupVertices};
   if (nv > 0) checkCL(clEnqueueNDRangeKernel(q, kds, 2, nullptr, global, local, 0, nullptr, nullptr), "pprt_ds");
   // The in-order queue runs this after pprt_ds, so its exact values overwrite the dot products.
   cl_kernel kh = dev->kernel("pprt_ds_horizon");
