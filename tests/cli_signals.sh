@@ -62,6 +62,10 @@ if [ $caught -eq 1 ]; then
   if [ -e T.pprt ]; then
     valid_pprt T.pprt || fail "SIGKILL during the write left a torn T.pprt"
   fi
+  # The killed writer's temporary is removed by the next write of T.pprt.
+  "$pprt" bake "$mesh" --level 0 --bounces 1 -o T.pprt -q
+  valid_pprt T.pprt || fail "the rerun after the SIGKILL wrote a bad T.pprt"
+  if compgen -G "T.pprt.tmp.*" > /dev/null; then fail "the rerun left the killed write's temporary"; fi
 else
   # The write was too quick to see: the finished file must be complete.
   [ -e T.pprt ] || fail "the bake neither wrote T.pprt nor was seen writing it"

@@ -5,6 +5,7 @@
 #include <unistd.h>
 #include <zlib.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cstring>
 #include <filesystem>
@@ -387,17 +388,24 @@ TEST_CASE("writeAtomically removes the temporaries of killed writers of the same
   REQUIRE(dead >= 0);
   if (dead == 0) _exit(0);
   waitpid(dead, nullptr, 0);
-  const std::string stale = path + ".tmp." + std::to_string(dead) + ".0";
-  const std::string live = path + ".tmp." + std::to_string(getppid()) + ".0";  // a running process
-  const std::string other = dir + "/other.bin.tmp." + std::to_string(dead) + ".0";  // another target
+  char hostName[256] = {0};
+  gethostname(hostName, sizeof hostName - 1);
+  std::string host = hostName;
+  std::replace(host.begin(), host.end(), '.', '_');
+  const std::string stale = path + ".tmp." + host + "." + std::to_string(dead) + ".0";
+  const std::string live = path + ".tmp." + host + "." + std::to_string(getppid()) + ".0";  // a running process
+  const std::string other = dir + "/other.bin.tmp." + host + "." + std::to_string(dead) + ".0";  // another target
+  const std::string remote = path + ".tmp.some-other-node." + std::to_string(dead) + ".0";  // another host
   writeFile(stale, "half");
   writeFile(live, "in progress");
   writeFile(other, "half");
+  writeFile(remote, "half");
   pprt::writeAtomically(path, [](const std::string& tmp) { writeFile(tmp, "complete"); });
   CHECK(readFile(path) == "complete");
   CHECK(!fs::exists(stale));
   CHECK(fs::exists(live));
   CHECK(fs::exists(other));
+  CHECK(fs::exists(remote));
 }
 
 TEST_CASE("radiance PLY is parseable and round-trips its values", "[io]") {

@@ -272,13 +272,24 @@ bool processRuns(long pid) {
   return paren[2] != 'Z' && paren[2] != 'X';
 }
 
-// Temporary files of this target left by a writer that was killed (SIGKILL cannot be caught):
-// "<name>.tmp.<pid>.<n>" whose pid no longer runs on this host. Removed before the next write, so a
-// killed bake leaves no half-written file behind once it is rerun or resumed.
+// This host's name as it appears in temporary names (dots, which separate the fields, replaced).
+std::string hostTag() {
+  char host[256] = {0};
+  if (::gethostname(host, sizeof host - 1) != 0 || !host[0]) return "host";
+  std::string h = host;
+  std::replace(h.begin(), h.end(), '.', '_');
+  std::replace(h.begin(), h.end(), '/', '_');
+  return h;
+}
+
+// Temporary files of this target left by a writer on this host that was killed (SIGKILL cannot be
+// caught): "<name>.tmp.<host>.<pid>.<n>" whose pid no longer runs. Removed before the next write,
+// so a killed bake leaves no half-written file behind once it is rerun or resumed. Other hosts'
+// temporaries (a shared file system) are left alone: their pids mean nothing here.
 void removeStaleTemporaries(const std::string& path) {
   const size_t slash = path.find_last_of('/');
   const std::string dir = slash == std::string::npos ? "." : (slash == 0 ? "/" : path.substr(0, slash));
-  const std::string prefix = (slash == std::string::npos ? path : path.substr(slash + 1)) + ".tmp.";
+  const std::string prefix = (slash == std::string::npos ? path : path.substr(slash + 1)) + ".tmp." + hostTag() + ".";
   DIR* d = ::opendir(dir.c_str());
   if (!d) return;
   while (dirent* e = ::readdir(d)) {
@@ -298,9 +309,10 @@ void removeStaleTemporaries(const std::string& path) {
 void writeAtomically(const std::string& path, const std::function<void(const std::string& tmpPath)>& write) {
   static std::atomic<uint64_t> counter{0};
   removeStaleTemporaries(path);
-  // Same folder as the target, so the rename is atomic (one file system); pid + counter keep
-  // concurrent writers (threads, processes, MPI ranks) apart.
-  const std::string tmp = path + ".tmp." + std::to_string(::getpid()) + "." + std::to_string(counter++);
+  // Same folder as the target, so the rename is atomic (one file system); host + pid + counter keep
+  // concurrent writers (threads, processes, MPI ranks, nodes) apart.
+  const std::string tmp =
+      path + ".tmp." + hostTag() + "." + std::to_string(::getpid()) + "." + std::to_string(counter++);
   try {
     write(tmp);
     // The writer may be anyone's callback: make its data durable before it gets the name.
