@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cstring>
+#include <sys/mman.h>
 #include <future>
 #include <nlohmann/json.hpp>
 
@@ -67,8 +68,41 @@ void zeroBuffer(cl_command_queue q, cl_mem m, size_t bytes) {
 Transport::Transport(std::shared_ptr<ClDevice> dev, uint32_t v, uint32_t lvl, uint32_t ch)
     : device(std::move(dev)), vertices(v), cells(uint32_t(cellCount(int(lvl)))), level(lvl), channels(ch) {
   cl_int s = CL_SUCCESS;
-  buffer = clCreateBuffer(device->context(), CL_MEM_READ_WRITE | CL_MEM_ALLOC_HOST_PTR, std::max<size_t>(bytes(), 16),
-                          nullptr, &s);
+  const size_t size = std::max<size_t>(bytes(), 16);
+  if (device->isCpu() && size >= (size_t(32) << 20)) {
+    // A CPU device uses host memory as it is: map it ourselves with transparent huge pages, so
+    // the DS kernel's first touch of the transport takes one fault per 2 MiB instead of per 4 KiB
+    // (bunny, level 4: DS about 25 ms faster of ~230). Unmapped when OpenCL destroys the buffer
+    // (a caller may hold the cl_mem longer than this object).
+    void* host = mmap(nullptr, size, PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS, -1, 0);
+    if (host != MAP_FAILED) {
+#ifdef MADV_HUGEPAGE
+      madvise(host, size, MADV_HUGEPAGE);
+#endif
+      buffer = clCreateBuffer(device->context(), CL_MEM_READ_WRITE | CL_MEM_USE_HOST_PTR, size, host, &s);
+      if (s == CL_SUCCESS) {
+        struct Mapping {
+          void* p;
+          size_t n;
+        };
+        auto* m = new Mapping{host, size};
+        s = clSetMemObjectDestructorCallback(
+            buffer,
+            [](cl_mem, void* user) {
+              auto* mm = static_cast<Mapping*>(user);
+              munmap(mm->p, mm->n);
+              delete mm;
+            },
+            m);
+        if (s == CL_SUCCESS) return;
+        delete m;
+        clReleaseMemObject(buffer);
+        buffer = nullptr;
+      }
+      munmap(host, size);
+    }
+  }
+  buffer = clCreateBuffer(device->context(), CL_MEM_READ_WRITE | CL_MEM_ALLOC_HOST_PTR, size, nullptr, &s);
   checkCL(s, "clCreateBuffer (transport)");
 }
 
@@ -238,17 +272,21 @@ std::shared_ptr<Transport> shadeDirect(const std::shared_ptr<ClDevice>& dev, con
   cl_mem normals = inputBuffer(ctx, scene.normals, bNormals);
   cl_mem albedo = inputBuffer(ctx, scene.albedo, bAlbedo);
   cl_mem corners = inputBuffer(ctx, cl.cornersF, bCorners);
-  cl_mem vectorIrradiance = inputBuffer(ctx, cl.vectorIrradianceF, bVector);
+  // W_j planar (x, y, z planes padded to 16 cells) for pprt_ds's 16-wide loads.
+  const uint32_t cellsPadded = uint32_t(roundUp(cells, 16));
+  std::vector<float> planarW(size_t(3) * cellsPadded, 0.0f);
+  for (uint32_t j = 0; j < cells; ++j)
+    for (uint32_t k = 0; k < 3; ++k) planarW[size_t(k) * cellsPadded + j] = cl.vectorIrradianceF[3 * size_t(j) + k];
+  cl_mem vectorIrradiance = inputBuffer(ctx, planarW, bVector);
   cl_mem mask = inputBuffer(ctx, vis.occludedMask, bMask);
   cl_mem straddleStart = inputBuffer(ctx, vis.straddleStart, bStraddleStart);
   cl_mem straddleCells = inputBuffer(ctx, vis.straddleCells, bStraddleCells);
   cl_kernel kds = dev->kernel("pprt_ds");
-  setArgs(kds, 0, t->buffer, cells, nv, channels, normals, albedo, vectorIrradiance, mask, vis.wordsPerRow);
-  // 64 cells x 1 vertex per work-group; levels with fewer cells (0: 6, 1: 24) take 8 x 8, or
-  // most of each group would be idle padding. Two fixed shapes: PoCL compiles one per shape.
-  const size_t groupCells = cells >= kDsGroup ? kDsGroup : 8, groupVertices = kDsGroup / groupCells;
-  size_t global[2] = {roundUp(cells, groupCells), roundUp(nv, groupVertices)};
-  size_t local[2] = {groupCells, groupVertices};
+  setArgs(kds, 0, t->buffer, cells, nv, channels, normals, albedo, vectorIrradiance, cellsPadded, mask, vis.wordsPerRow);
+  // One shape for every level: 64 vertices x one 16-cell group per work-group (PoCL compiles one
+  // kernel per shape).
+  size_t global[2] = {cellsPadded / 16, roundUp(nv, kDsGroup)};
+  size_t local[2] = {1, kDsGroup};
   if (nv > 0) checkCL(clEnqueueNDRangeKernel(q, kds, 2, nullptr, global, local, 0, nullptr, nullptr), "pprt_ds");
   // The in-order queue runs this after pprt_ds, so its exact values overwrite the dot products.
   cl_kernel kh = dev->kernel("pprt_ds_horizon");
@@ -483,6 +521,7 @@ BakeResult runBake(const std::shared_ptr<ClDevice>& dev, const std::shared_ptr<c
     vo.threads = threads;
     vo.skipHorizon = o.skipHorizon;
     vo.previous = (o.reuseRays && previous) ? previous : nullptr;
+    vo.keepEntries = level < o.level;  // only a next level reads I's entries
     if (cb.live) {
       cb.live->raysTraced = 0;
       vo.raysTraced = &cb.live->raysTraced;
@@ -522,8 +561,8 @@ BakeResult runBake(const std::shared_ptr<ClDevice>& dev, const std::shared_ptr<c
     }
     previous.reset();
     if (level == o.level) {
-      // The last level's I is not needed once A is built (no later level reuses its rays):
-      // release it before the transport is allocated, to keep the peak low.
+      // The last level's I is not needed once A is built (no later level reuses its rays): it was
+      // not stored (keepEntries), or, resumed from a checkpoint, is released here.
       std::vector<OccludedEntry>().swap(vis->entries);
     }
     // Overlap: trace level r+1 on the Embree threads while the device shades level r.

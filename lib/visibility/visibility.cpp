@@ -176,7 +176,20 @@ Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const 
   std::atomic<int64_t> verticesDone{0};
   std::atomic<bool> cancelled{false};
   const float* nrm = scene.normals.data();
-  const uint32_t* tri = scene.triangles.data();
+  // Per triangle, its vertex indices and normals side by side: a hit reads one record (48 bytes)
+  // instead of the index triple and three scattered normals.
+  struct TriangleRecord {
+    uint32_t vertex[3];
+    float normal[9];
+  };
+  std::vector<TriangleRecord> triRecords(scene.triangleCount());
+  for (size_t t = 0; t < triRecords.size(); ++t)
+    for (int k = 0; k < 3; ++k) {
+      const uint32_t v = scene.triangles[3 * t + size_t(k)];
+      triRecords[t].vertex[k] = v;
+      for (int c = 0; c < 3; ++c) triRecords[t].normal[3 * k + c] = nrm[3 * size_t(v) + size_t(c)];
+    }
+  const bool keepEntries = options.keepEntries;
 
   auto workBody = [&]() {
     RTCIntersectContext ctx;
@@ -262,23 +275,25 @@ Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const 
       for (size_t i = 0; i < pending.size(); i += 16) {
         alignas(64) int valid[16];
         alignas(64) RTCRay16 packet;
-        Vec3 dirs[16], origins[16];
+        struct {
+          double x, y, z;
+        } dirs[16];  // left uninitialised: filled below (a Vec3 array would be zeroed per packet)
         for (int l = 0; l < 16; ++l) {
           const bool on = i + size_t(l) < pending.size();
           const PendingRay& pr = pending[on ? i + size_t(l) : i];
           const Vec3& n = blockNormals[pr.vertex];
           valid[l] = on ? -1 : 0;
-          origins[l] = blockOrigins[pr.vertex];
+          const Vec3& origin = blockOrigins[pr.vertex];
+          Vec3 d = n;
           if (on) {
             // Most samples are well above the horizon and traced as they are.
             const Vec3& sample = cl.samples[pr.cell];
-            dirs[l] = dot(sample, n) >= kSinHorizonLift ? sample : traceDirection(sample, n);
-          } else {
-            dirs[l] = n;
+            d = dot(sample, n) >= kSinHorizonLift ? sample : traceDirection(sample, n);
           }
-          packet.org_x[l] = float(origins[l].x);
-          packet.org_y[l] = float(origins[l].y);
-          packet.org_z[l] = float(origins[l].z);
+          dirs[l] = {d.x, d.y, d.z};
+          packet.org_x[l] = float(origin.x);
+          packet.org_y[l] = float(origin.y);
+          packet.org_z[l] = float(origin.z);
           packet.dir_x[l] = float(dirs[l].x);
           packet.dir_y[l] = float(dirs[l].y);
           packet.dir_z[l] = float(dirs[l].z);
@@ -294,12 +309,12 @@ Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const 
         for (int l = 0; l < 16; ++l) {
           if (!valid[l] || packet.tfar[l] >= 0.0f) continue;  // tfar = -inf marks a blocked ray
           RTCRayHit rh;
-          rh.ray.org_x = float(origins[l].x);
-          rh.ray.org_y = float(origins[l].y);
-          rh.ray.org_z = float(origins[l].z);
-          rh.ray.dir_x = float(dirs[l].x);
-          rh.ray.dir_y = float(dirs[l].y);
-          rh.ray.dir_z = float(dirs[l].z);
+          rh.ray.org_x = packet.org_x[l];
+          rh.ray.org_y = packet.org_y[l];
+          rh.ray.org_z = packet.org_z[l];
+          rh.ray.dir_x = packet.dir_x[l];
+          rh.ray.dir_y = packet.dir_y[l];
+          rh.ray.dir_z = packet.dir_z[l];
           rh.ray.tnear = 0.0f;
           rh.ray.tfar = std::numeric_limits<float>::infinity();
           rh.ray.mask = 0xffffffffu;
@@ -311,10 +326,12 @@ Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const 
           rtcIntersect1(bvh.handle(), &ctx, &rh);
           if (rh.hit.geomID == RTC_INVALID_GEOMETRY_ID) continue;  // grazing disagreement: treat as open
           // One-sided surfaces, judged by the shading normal at the hit (DESIGN §1).
-          const uint32_t* t = tri + 3 * size_t(rh.hit.primID);
-          const double w0 = 1.0 - rh.hit.u - rh.hit.v;
-          Vec3 sn = normalOf(t[0]) * w0 + normalOf(t[1]) * double(rh.hit.u) + normalOf(t[2]) * double(rh.hit.v);
-          const uint32_t prim = dot(sn, dirs[l]) < 0 ? rh.hit.primID : kBackFace;
+          const float* tn = triRecords[rh.hit.primID].normal;
+          const double w0 = 1.0 - rh.hit.u - rh.hit.v, w1 = double(rh.hit.u), w2 = double(rh.hit.v);
+          double sn[3];
+          for (int c = 0; c < 3; ++c) sn[c] = double(tn[c]) * w0 + double(tn[3 + c]) * w1 + double(tn[6 + c]) * w2;
+          const uint32_t prim =
+              sn[0] * dirs[l].x + sn[1] * dirs[l].y + sn[2] * dirs[l].z < 0 ? rh.hit.primID : kBackFace;
           const PendingRay& pr = pending[i + size_t(l)];
           tracedHits.push_back({pr.vertex, {pr.cell, prim, rh.hit.u, rh.hit.v, pr.side}});
         }
@@ -326,7 +343,7 @@ Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const 
         const uint32_t local = uint32_t(v - v0);
         const Vec3 n = normalOf(v);
         uint32_t* mask = vis.occludedMask.data() + v * vis.wordsPerRow;
-        const size_t firstEntry = blk.entries.size();
+        uint32_t entries = 0;
         pairs.clear();
         rowCols.clear();
         int64_t rowPairs = 0;
@@ -351,7 +368,8 @@ Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const 
           const uint32_t j = h.cell;
           mask[j >> 5] |= 1u << (j & 31);
           ++blk.occludedRays;
-          blk.entries.push_back(OccludedEntry{j, h.prim, h.u, h.v});
+          ++entries;
+          if (keepEntries) blk.entries.push_back(OccludedEntry{j, h.prim, h.u, h.v});
           if (h.prim == kBackFace) {
             ++blk.backFaceHits;
             continue;
@@ -360,12 +378,12 @@ Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const 
           const double* W = &cl.vectorIrradiance[3 * size_t(j)];
           const double F = h.side == Horizon::Above ? n.x * W[0] + n.y * W[1] + n.z * W[2] : clippedCosine(cl, j, n);
           const float w = float(F / kPi);
-          const uint32_t* t = tri + 3 * size_t(h.prim);
+          const uint32_t* t = triRecords[h.prim].vertex;
           addPair(t[0], w * (1.0f - h.u - h.v));
           addPair(t[1], w * h.u);
           addPair(t[2], w * h.v);
         }
-        blk.entryCount[local] = uint32_t(blk.entries.size() - firstEntry);
+        blk.entryCount[local] = entries;
         if (rowPairs > 0) {
           // Merge duplicates: many rays of a vertex hit the same triangles.
           blk.A.nnzBeforeMerge += rowPairs;

@@ -77,13 +77,16 @@ struct VisibilityOptions {
   // Rows of A are merged with a dense per-thread accumulator up to this many vertices, by a stable
   // sort above (the same sums; tests lower it to compare the two).
   size_t denseMergeMaxVertices = size_t(4) << 20;
+  // false: I's entries are counted (rowStart) but not stored, for a level whose rays nothing reuses
+  // (the last level of a bake): the mask and A are all DS and IR read.
+  bool keepEntries = true;
 };
 
 struct Visibility {
   int level = 0;
   int64_t cells = 0;
   std::vector<uint64_t> rowStart;        // vertices + 1, into entries (I is CSR over all vertices)
-  std::vector<OccludedEntry> entries;    // sorted by cell within a vertex
+  std::vector<OccludedEntry> entries;    // sorted by cell within a vertex; empty if not kept
   uint32_t wordsPerRow = 0;
   std::vector<uint32_t> occludedMask;    // bit (v, j) set when the ray of (v, j) is blocked
   SparseRows A;                          // merged IR operator, weights F(N, j)/pi * barycentric
