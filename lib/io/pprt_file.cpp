@@ -14,8 +14,10 @@
 #include <atomic>
 #include <cerrno>
 #include <cstdio>
+#include <condition_variable>
+#include <cstdlib>
 #include <cstring>
-#include <future>
+#include <mutex>
 #include <limits>
 #include <thread>
 #include <vector>
@@ -99,33 +101,88 @@ uint32_t crc(const void* data, size_t bytes) {
   fail(PPRT_ERROR_INVALID_ARGUMENT, path + ": " + what);
 }
 
-// A FILE opened for writing the temporary; errors name the target (what the user asked for).
+// The temporary being written; errors name the target (what the user asked for). Written with
+// O_DIRECT where the file system allows it, from an aligned staging buffer: the data goes to the
+// disk without first filling newly allocated page-cache pages, which cost ~6 us each on this VM
+// (a 208 MiB write took 0.38 s buffered, 0.12-0.2 s direct). Elsewhere (tmpfs) it is buffered.
 class OutFile {
 public:
   OutFile(const std::string& tmp, const std::string& target) : target_(target) {
-    f_ = std::fopen(tmp.c_str(), "wb");
-    if (!f_) ioFail(target_, std::string("cannot write: ") + std::strerror(errno));
-    std::setvbuf(f_, nullptr, _IOFBF, 1 << 20);
+#ifdef O_DIRECT
+    fd_ = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC | O_DIRECT, 0644);
+    direct_ = fd_ >= 0;
+    if (fd_ < 0 && errno == EINVAL)
+#endif
+      fd_ = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+    if (fd_ < 0) ioFail(target_, std::string("cannot write: ") + std::strerror(errno));
+    buf_ = static_cast<unsigned char*>(std::aligned_alloc(kAlign, kBufferBytes));
+    if (!buf_) {
+      ::close(fd_);
+      fail(PPRT_ERROR_OUT_OF_MEMORY, target_ + ": no memory for the write buffer");
+    }
   }
   ~OutFile() {
-    if (f_) std::fclose(f_);
+    if (fd_ >= 0) ::close(fd_);
+    std::free(buf_);
   }
   OutFile(const OutFile&) = delete;
   OutFile& operator=(const OutFile&) = delete;
   void write(const void* data, size_t bytes) {
-    if (bytes && std::fwrite(data, 1, bytes, f_) != bytes) failed();
+    const auto* p = static_cast<const unsigned char*>(data);
+    while (bytes > 0) {
+      const size_t n = std::min(bytes, kBufferBytes - used_);
+      std::memcpy(buf_ + used_, p, n);
+      used_ += n;
+      p += n;
+      bytes -= n;
+      if (used_ == kBufferBytes) flush(kBufferBytes);
+    }
   }
-  // Flush and fsync before the rename, so the renamed file is complete on disk.
+  // Writes the tail (padded to the alignment when direct, then cut back) and fsyncs, so the file
+  // is complete on disk before the rename.
   void close() {
-    if (std::fflush(f_) != 0 || ::fsync(fileno(f_)) != 0) failed();
-    FILE* f = f_;
-    f_ = nullptr;
-    if (std::fclose(f) != 0) failed();
+    const uint64_t size = offset_ + used_;
+    if (used_ > 0) {
+      const size_t n = direct_ ? (used_ + kAlign - 1) / kAlign * kAlign : used_;
+      std::memset(buf_ + used_, 0, n - used_);
+      flush(n);
+    }
+    if (offset_ != size && ::ftruncate(fd_, off_t(size)) != 0) failed();
+    if (::fsync(fd_) != 0) failed();
+    const int fd = fd_;
+    fd_ = -1;
+    if (::close(fd) != 0) failed();
   }
 
 private:
+  static constexpr size_t kAlign = 4096, kBufferBytes = size_t(8) << 20;
+  void flush(size_t n) {
+    size_t done = 0;
+    while (done < n) {
+      const ssize_t w = ::write(fd_, buf_ + done, n - done);
+      if (w < 0) {
+        if (errno == EINTR) continue;
+#ifdef O_DIRECT
+        // A device that wants another alignment: go on buffered.
+        const int flags = direct_ && errno == EINVAL ? ::fcntl(fd_, F_GETFL) : -1;
+        if (flags >= 0 && ::fcntl(fd_, F_SETFL, flags & ~O_DIRECT) == 0) {
+          direct_ = false;
+          continue;
+        }
+#endif
+        failed();
+      }
+      done += size_t(w);
+    }
+    offset_ += n;
+    used_ = 0;
+  }
   [[noreturn]] void failed() { ioFail(target_, std::string("write failed: ") + std::strerror(errno)); }
-  FILE* f_ = nullptr;
+  int fd_ = -1;
+  bool direct_ = false;
+  unsigned char* buf_ = nullptr;
+  size_t used_ = 0;
+  uint64_t offset_ = 0;
   std::string target_;
 };
 
@@ -374,95 +431,119 @@ void writeTransportFile(const std::string& path, const TransportFile& file) {
   writeAtomically(path, [&](const std::string& tmp) {
     OutFile out(tmp, path);
     out.write(header, kHeaderBytes);
-    // Blocks are compressed a few at a time in parallel (compression is the slowest step of a
-    // save) and written in order, so the file does not depend on the thread count; a batch is
-    // written by a helper thread while the next one is compressed (two sets of buffers).
+    // Blocks are compressed by a pool of threads, each taking the next block as it finishes one,
+    // and written here in file order as they complete (so the file does not depend on the thread
+    // count). At most `ring` blocks are in flight, which bounds the buffers.
     const size_t workers = std::max<size_t>(1, std::min<size_t>(4, std::thread::hardware_concurrency()));
-    struct Batch {
-      std::vector<std::vector<unsigned char>> packed, swapped;
-      std::vector<uLongf> packedBytes;
-      std::vector<uint32_t> crcs;
-      std::vector<int> rcs;
-      size_t first = 0, n = 0;
+    const size_t ring = 2 * workers;
+    struct Slot {
+      std::vector<unsigned char> packed, swapped;
+      uLongf packedBytes = 0;
+      uint32_t crc = 0;
+      int rc = Z_OK;
+      bool ready = false;
     };
-    Batch sets[2];
-    for (Batch& b : sets) {
-      b.packed.resize(workers);
-      b.swapped.resize(workers);
-      b.packedBytes.resize(workers);
-      b.crcs.resize(workers);
-      b.rcs.resize(workers);
-    }
-    auto writeBatch = [&](Batch& b) {
-      for (size_t k = 0; k < b.n; ++k) {
-        if (b.rcs[k] != Z_OK)
-          fail(b.rcs[k] == Z_MEM_ERROR ? PPRT_ERROR_OUT_OF_MEMORY : PPRT_ERROR_IO,
-               path + ": zlib compression failed (" + std::to_string(b.rcs[k]) + ")");
-        unsigned char bh[kBlockHeaderBytes];
-        putU32(bh, jobs[b.first + k].section->tag);
-        putU64(bh + 4, jobs[b.first + k].raw);
-        putU64(bh + 12, b.packedBytes[k]);
-        putU32(bh + 20, b.crcs[k]);
-        out.write(bh, sizeof bh);
-        out.write(b.packed[k].data(), b.packedBytes[k]);
+    std::vector<Slot> slots(ring);
+    std::mutex lock;
+    std::condition_variable changed;
+    size_t nextJob = 0, writtenJobs = 0;
+    bool stop = false;
+    auto compressOne = [&](const BlockJob& job, Slot& slot) {
+      const unsigned char* src = job.section->data + job.offset;
+      slot.packed.resize(static_cast<size_t>(compressBound(uLong(job.raw))));
+      slot.packedBytes = uLongf(slot.packed.size());
+      if (job.section->tag == kTagTransport) {
+        // plane() also puts the bytes in little-endian order.
+        slot.swapped.resize(job.raw);
+        plane(src, job.raw, slot.swapped.data());
+        // Small blocks (where the extra stored-block headers could overrun compressBound, the
+        // reader's limit) and the unlikely overrun take plain level-1 deflate of the planes.
+        slot.rc = job.raw >= (size_t(1) << 20)
+                      ? deflatePlanes(slot.swapped.data(), job.raw, slot.packed.data(), slot.packed.size(), &slot.packedBytes)
+                      : Z_BUF_ERROR;
+        if (slot.rc == Z_BUF_ERROR) {
+          slot.packedBytes = uLongf(slot.packed.size());
+          slot.rc = compress2(slot.packed.data(), &slot.packedBytes, slot.swapped.data(), uLong(job.raw), 1);
+        }
+        // The CRC is of the little-endian floats, as in dtype 0.
+        if (kBigEndianHost) {
+          std::vector<unsigned char> le(src, src + job.raw);
+          swap4(le.data(), job.raw);
+          slot.crc = crc(le.data(), job.raw);
+        } else {
+          slot.crc = crc(src, job.raw);
+        }
+      } else {
+        if (kBigEndianHost && job.section->tag != kTagReport) {
+          slot.swapped.assign(src, src + job.raw);
+          swap4(slot.swapped.data(), job.raw);
+          src = slot.swapped.data();
+        }
+        slot.rc = compress2(slot.packed.data(), &slot.packedBytes, src, uLong(job.raw), 1);
+        slot.crc = crc(src, job.raw);
       }
     };
-    std::future<void> writing;
-    size_t batchIndex = 0;
-    for (size_t first = 0; first < jobs.size(); first += workers, ++batchIndex) {
-      const size_t n = std::min(workers, jobs.size() - first);
-      Batch& batch = sets[batchIndex % 2];  // its previous writer finished before the last one started
-      batch.first = first;
-      batch.n = n;
-      auto& packed = batch.packed;
-      auto& swapped = batch.swapped;
-      auto& packedBytes = batch.packedBytes;
-      auto& crcs = batch.crcs;
-      auto& rcs = batch.rcs;
-      auto compressOne = [&](size_t k) {
-        const BlockJob& job = jobs[first + k];
-        const unsigned char* src = job.section->data + job.offset;
-        packed[k].resize(static_cast<size_t>(compressBound(uLong(job.raw))));
-        packedBytes[k] = uLongf(packed[k].size());
-        if (job.section->tag == kTagTransport) {
-          // plane() also puts the bytes in little-endian order.
-          swapped[k].resize(job.raw);
-          plane(src, job.raw, swapped[k].data());
-          // Small blocks (where the extra stored-block headers could overrun compressBound, the
-          // reader's limit) and the unlikely overrun take plain level-1 deflate of the planes.
-          rcs[k] = job.raw >= (size_t(1) << 20)
-                       ? deflatePlanes(swapped[k].data(), job.raw, packed[k].data(), packed[k].size(), &packedBytes[k])
-                       : Z_BUF_ERROR;
-          if (rcs[k] == Z_BUF_ERROR) {
-            packedBytes[k] = uLongf(packed[k].size());
-            rcs[k] = compress2(packed[k].data(), &packedBytes[k], swapped[k].data(), uLong(job.raw), 1);
-          }
-          // The CRC is of the little-endian floats, as in dtype 0.
-          if (kBigEndianHost) {
-            std::vector<unsigned char> le(src, src + job.raw);
-            swap4(le.data(), job.raw);
-            crcs[k] = crc(le.data(), job.raw);
-          } else {
-            crcs[k] = crc(src, job.raw);
-          }
-        } else {
-          if (kBigEndianHost && job.section->tag != kTagReport) {
-            swapped[k].assign(src, src + job.raw);
-            swap4(swapped[k].data(), job.raw);
-            src = swapped[k].data();
-          }
-          rcs[k] = compress2(packed[k].data(), &packedBytes[k], src, uLong(job.raw), 1);
-          crcs[k] = crc(src, job.raw);
+    auto work = [&] {
+      for (;;) {
+        size_t k;
+        {
+          std::unique_lock<std::mutex> g(lock);
+          changed.wait(g, [&] { return stop || nextJob >= jobs.size() || nextJob < writtenJobs + ring; });
+          if (stop || nextJob >= jobs.size()) return;
+          k = nextJob++;
         }
-      };
-      std::vector<std::thread> pool;
-      for (size_t k = 1; k < n; ++k) pool.emplace_back(compressOne, k);
-      compressOne(0);
-      for (auto& t : pool) t.join();
-      if (writing.valid()) writing.get();  // the previous batch is on disk (or its error rethrown)
-      writing = std::async(std::launch::async, [&writeBatch, &batch] { writeBatch(batch); });
+        Slot& slot = slots[k % ring];
+        try {
+          compressOne(jobs[k], slot);
+        } catch (const std::bad_alloc&) {
+          slot.rc = Z_MEM_ERROR;
+        }
+        {
+          std::lock_guard<std::mutex> g(lock);
+          slot.ready = true;
+        }
+        changed.notify_all();
+      }
+    };
+    // Joins the pool on every exit, an error included.
+    struct Pool {
+      std::vector<std::thread> threads;
+      std::mutex& lock;
+      std::condition_variable& changed;
+      bool& stop;
+      ~Pool() {
+        {
+          std::lock_guard<std::mutex> g(lock);
+          stop = true;
+        }
+        changed.notify_all();
+        for (auto& t : threads) t.join();
+      }
+    } pool{{}, lock, changed, stop};
+    for (size_t w = 0; w < workers; ++w) pool.threads.emplace_back(work);
+    for (size_t k = 0; k < jobs.size(); ++k) {
+      Slot& slot = slots[k % ring];
+      {
+        std::unique_lock<std::mutex> g(lock);
+        changed.wait(g, [&] { return slot.ready; });
+      }
+      if (slot.rc != Z_OK)
+        fail(slot.rc == Z_MEM_ERROR ? PPRT_ERROR_OUT_OF_MEMORY : PPRT_ERROR_IO,
+             path + ": zlib compression failed (" + std::to_string(slot.rc) + ")");
+      unsigned char bh[kBlockHeaderBytes];
+      putU32(bh, jobs[k].section->tag);
+      putU64(bh + 4, jobs[k].raw);
+      putU64(bh + 12, slot.packedBytes);
+      putU32(bh + 20, slot.crc);
+      out.write(bh, sizeof bh);
+      out.write(slot.packed.data(), slot.packedBytes);
+      {
+        std::lock_guard<std::mutex> g(lock);
+        slot.ready = false;
+        ++writtenJobs;
+      }
+      changed.notify_all();
     }
-    if (writing.valid()) writing.get();
     out.close();
   });
 }
