@@ -39,8 +39,25 @@ __kernel void pprt_ds(__global float* transport, uint cells, uint vertices, uint
   }
 }
 
+// Lambert's term of the polygon edge a -> b for 16 lanes, as in pprt_clipped_cosine: theta/|c|
+// times c . N with c = a x (b - a), theta = atan2(|c|, a . b).
+static inline float16 pprt_edge_term16(float16 ax, float16 ay, float16 az, float16 bx, float16 by, float16 bz,
+                                       float nx, float ny, float nz) {
+  float16 ex = bx - ax, ey = by - ay, ez = bz - az;
+  float16 cx = ay * ez - az * ey;
+  float16 cy = az * ex - ax * ez;
+  float16 cz = ax * ey - ay * ex;
+  float16 s = sqrt(cx * cx + cy * cy + cz * cz);
+  float16 f = select((float16)(1.0f), atan2(s, ax * bx + ay * by + az * bz) / s, s > (float16)(0.0f));
+  return f * (cx * nx + cy * ny + cz * nz);
+}
+
 // The cells straddling a vertex's horizon (a CSR list per vertex): the exact clipped polygon.
-// One work-item per vertex.
+// One work-item per vertex, 16 of its cells at a time in explicit float16: pprt_clipped_cosine's
+// Sutherland-Hodgman clip and Lambert sum, branch-free. The clipped polygon's candidate vertices
+// come in a fixed order (corner 0, the crossing on edge 0-1, corner 1, ...), so each lane keeps
+// the last vertex it emitted and adds the edge to the next one: the same edges, summed in the
+// same order, as the scalar loop (which PoCL left scalar, atan2 calls and all).
 __kernel void pprt_ds_horizon(__global float* transport, uint cells, uint vertices, uint channels,
                               __global const float* normals, __global const float* albedo,
                               __global const float* corners, __global const uint* occluded, uint wordsPerRow,
@@ -48,16 +65,69 @@ __kernel void pprt_ds_horizon(__global float* transport, uint cells, uint vertic
   uint v = get_global_id(0);
   if (v >= vertices) return;
   float nx = normals[3 * v], ny = normals[3 * v + 1], nz = normals[3 * v + 2];
-  for (uint e = straddleStart[v]; e < straddleStart[v + 1]; ++e) {
-    uint j = straddleCells[e];
-    uint blocked = (occluded[(ulong)v * wordsPerRow + (j >> 5)] >> (j & 31)) & 1u;
-    float value = 0.0f;
-    if (!blocked) {
-      float c[12];
-      for (int k = 0; k < 12; ++k) c[k] = corners[12 * j + k];
-      value = pprt_clipped_cosine(c, nx, ny, nz) * (float)M_1_PI;
+  uint begin = straddleStart[v], end = straddleStart[v + 1];
+  for (uint e0 = begin; e0 < end; e0 += 16) {
+    uint n = min(16u, end - e0);
+    // Gather the lanes' corners (lanes past n repeat the last cell; their results are dropped).
+    float c[12][16];
+    uint cell[16];
+    int blockedLane[16];
+    for (uint k = 0; k < 16; ++k) {
+      uint j = straddleCells[e0 + min(k, n - 1)];
+      cell[k] = j;
+      blockedLane[k] = -(int)((occluded[(ulong)v * wordsPerRow + (j >> 5)] >> (j & 31)) & 1u);
+      for (uint q = 0; q < 12; ++q) c[q][k] = corners[12 * j + q];
     }
-    for (uint ch = 0; ch < channels; ++ch)
-      transport[((ulong)ch * vertices + v) * cells + j] = albedo[3 * v + ch] * value;
+    float16 px[4], py[4], pz[4], d[4];
+    for (uint q = 0; q < 4; ++q) {
+      px[q] = vload16(0, c[3 * q]);
+      py[q] = vload16(0, c[3 * q + 1]);
+      pz[q] = vload16(0, c[3 * q + 2]);
+      d[q] = px[q] * nx + py[q] * ny + pz[q] * nz;
+    }
+    const float16 zero = (float16)(0.0f);
+    int16 anyAbove = (d[0] > zero) | (d[1] > zero) | (d[2] > zero) | (d[3] > zero);
+    float16 lastX = zero, lastY = zero, lastZ = zero, firstX = zero, firstY = zero, firstZ = zero, sum = zero;
+    int16 haveLast = (int16)(0), count = (int16)(0);
+#define PPRT_EMIT(QX, QY, QZ, EMIT)                                                                 \
+  {                                                                                                 \
+    int16 emit_ = (EMIT);                                                                           \
+    float16 term_ = pprt_edge_term16(lastX, lastY, lastZ, (QX), (QY), (QZ), nx, ny, nz);           \
+    sum += select(zero, term_, emit_ & haveLast);                                                   \
+    int16 first_ = emit_ & ~haveLast;                                                               \
+    firstX = select(firstX, (QX), first_);                                                          \
+    firstY = select(firstY, (QY), first_);                                                          \
+    firstZ = select(firstZ, (QZ), first_);                                                          \
+    lastX = select(lastX, (QX), emit_);                                                             \
+    lastY = select(lastY, (QY), emit_);                                                             \
+    lastZ = select(lastZ, (QZ), emit_);                                                             \
+    haveLast |= emit_;                                                                              \
+    count -= emit_; /* emit_ is -1 where true */                                                   \
+  }
+    for (uint q = 0; q < 4; ++q) {
+      uint r = (q + 1) & 3;
+      float16 di = d[q], dj = d[r];
+      PPRT_EMIT(px[q], py[q], pz[q], di >= zero)
+      // Strict sign change only (see pprt_clipped_cosine).
+      int16 crosses = ((di > zero) & (dj < zero)) | ((di < zero) & (dj > zero));
+      float16 t = di / (di - dj);
+      float16 qx = px[q] + t * (px[r] - px[q]);
+      float16 qy = py[q] + t * (py[r] - py[q]);
+      float16 qz = pz[q] + t * (pz[r] - pz[q]);
+      float16 inv = (float16)(1.0f) / sqrt(qx * qx + qy * qy + qz * qz);
+      PPRT_EMIT(qx * inv, qy * inv, qz * inv, crosses)
+    }
+#undef PPRT_EMIT
+    // The closing edge, last -> first; fewer than 3 vertices or none above: nothing.
+    sum += pprt_edge_term16(lastX, lastY, lastZ, firstX, firstY, firstZ, nx, ny, nz);
+    int16 valid = anyAbove & (count >= (int16)(3)) & ~vload16(0, blockedLane);
+    float16 value = select(zero, (float16)(0.5f) * fabs(sum) * (float)M_1_PI, valid);
+    float out[16];
+    vstore16(value, 0, out);
+    for (uint ch = 0; ch < channels; ++ch) {
+      __global float* row = transport + ((ulong)ch * vertices + v) * cells;
+      float a = albedo[3 * v + ch];
+      for (uint k = 0; k < n; ++k) row[cell[k]] = a * out[k];
+    }
   }
 }

@@ -132,9 +132,12 @@ SceneData sphereOnPlane(bool rgb) {
 }  // namespace
 
 TEST_CASE("the OpenCL DS, IR and relight kernels equal a double-precision host implementation", "[transport][kernel]") {
-  for (bool rgb : {false, true}) {
+  // Level 4 too: 1536 cells, where most horizon-straddling cells are thin slivers and each vertex
+  // has many 16-cell groups for the DS horizon kernel.
+  const std::pair<bool, int> cases[] = {{false, 2}, {true, 2}, {false, 4}};
+  for (const auto& [rgb, level] : cases) {
     SceneData s = sphereOnPlane(rgb);
-    const int level = 2, bounces = 3, channels = rgb ? 3 : 1;
+    const int bounces = 3, channels = rgb ? 3 : 1;
     auto dev = testDevice();
     SceneBvh bvh(dev->embree(), s);
     VisibilityOptions vo;
@@ -164,7 +167,7 @@ TEST_CASE("the OpenCL DS, IR and relight kernels equal a double-precision host i
       worst = std::max(worst, err / std::max(std::fabs(host[i]), 1e-30));
       if (err > 1e-5 * std::fabs(host[i]) + floorTol) ++bad;
     }
-    INFO("rgb " << rgb << " worst relative " << worst);
+    INFO("rgb " << rgb << " level " << level << " worst relative " << worst);
     CHECK(bad == 0);
     // Reported energies are the sums of the bounce terms (level 2 has a partial 32-cell chunk).
     double e0 = 0;

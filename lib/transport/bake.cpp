@@ -2,7 +2,6 @@
 
 #include <algorithm>
 #include <cstring>
-#include <sys/mman.h>
 #include <future>
 #include <nlohmann/json.hpp>
 
@@ -69,39 +68,9 @@ Transport::Transport(std::shared_ptr<ClDevice> dev, uint32_t v, uint32_t lvl, ui
     : device(std::move(dev)), vertices(v), cells(uint32_t(cellCount(int(lvl)))), level(lvl), channels(ch) {
   cl_int s = CL_SUCCESS;
   const size_t size = std::max<size_t>(bytes(), 16);
-  if (device->isCpu() && size >= (size_t(32) << 20)) {
-    // A CPU device uses host memory as it is: map it ourselves with transparent huge pages, so
-    // the DS kernel's first touch of the transport takes one fault per 2 MiB instead of per 4 KiB
-    // (bunny, level 4: DS about 25 ms faster of ~230). Unmapped when OpenCL destroys the buffer
-    // (a caller may hold the cl_mem longer than this object).
-    void* host = mmap(nullptr, size, PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS, -1, 0);
-    if (host != MAP_FAILED) {
-#ifdef MADV_HUGEPAGE
-      madvise(host, size, MADV_HUGEPAGE);
-#endif
-      buffer = clCreateBuffer(device->context(), CL_MEM_READ_WRITE | CL_MEM_USE_HOST_PTR, size, host, &s);
-      if (s == CL_SUCCESS) {
-        struct Mapping {
-          void* p;
-          size_t n;
-        };
-        auto* m = new Mapping{host, size};
-        s = clSetMemObjectDestructorCallback(
-            buffer,
-            [](cl_mem, void* user) {
-              auto* mm = static_cast<Mapping*>(user);
-              munmap(mm->p, mm->n);
-              delete mm;
-            },
-            m);
-        if (s == CL_SUCCESS) return;
-        delete m;
-        clReleaseMemObject(buffer);
-        buffer = nullptr;
-      }
-      munmap(host, size);
-    }
-  }
+  // PoCL's own allocation: on this VM it reuses the pages the trace just released, which are far
+  // cheaper to touch than fresh ones (measured: transparent huge pages, which take fresh memory,
+  // made pprt_ds 3-4x slower on the bunny at level 4).
   buffer = clCreateBuffer(device->context(), CL_MEM_READ_WRITE | CL_MEM_ALLOC_HOST_PTR, size, nullptr, &s);
   checkCL(s, "clCreateBuffer (transport)");
 }
