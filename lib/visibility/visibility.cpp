@@ -204,8 +204,13 @@ Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const 
       uint32_t vertex;
       CellHit hit;
     };
+    struct TracedHit {
+      BlockHit hit;
+      double dx, dy, dz;  // the ray direction, for the back-face test
+    };
     std::vector<PendingRay> pending;
-    std::vector<BlockHit> reusedHits, tracedHits;
+    std::vector<BlockHit> reusedHits;
+    std::vector<TracedHit> tracedHits;
     std::vector<const CellLevel*> levels;
     for (int k = 0; k <= options.level; ++k) levels.push_back(&cellLevel(k));
     auto normalOf = [&](size_t v) { return Vec3(nrm[3 * v], nrm[3 * v + 1], nrm[3 * v + 2]); };
@@ -325,16 +330,23 @@ Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const 
           rtcInitIntersectContext(&ctx);
           rtcIntersect1(bvh.handle(), &ctx, &rh);
           if (rh.hit.geomID == RTC_INVALID_GEOMETRY_ID) continue;  // grazing disagreement: treat as open
-          // One-sided surfaces, judged by the shading normal at the hit (DESIGN §1).
-          const float* tn = triRecords[rh.hit.primID].normal;
-          const double w0 = 1.0 - rh.hit.u - rh.hit.v, w1 = double(rh.hit.u), w2 = double(rh.hit.v);
-          double sn[3];
-          for (int c = 0; c < 3; ++c) sn[c] = double(tn[c]) * w0 + double(tn[3 + c]) * w1 + double(tn[6 + c]) * w2;
-          const uint32_t prim =
-              sn[0] * dirs[l].x + sn[1] * dirs[l].y + sn[2] * dirs[l].z < 0 ? rh.hit.primID : kBackFace;
           const PendingRay& pr = pending[i + size_t(l)];
-          tracedHits.push_back({pr.vertex, {pr.cell, prim, rh.hit.u, rh.hit.v, pr.side}});
+          tracedHits.push_back(
+              {{pr.vertex, {pr.cell, rh.hit.primID, rh.hit.u, rh.hit.v, pr.side}}, dirs[l].x, dirs[l].y, dirs[l].z});
         }
+      }
+      // 2b. One-sided surfaces, judged by the shading normal at the hit (DESIGN §1). A pass of its
+      // own, so the hit triangles' records are fetched many at a time rather than one after each
+      // Embree call (that wait was a quarter of this function's time).
+      for (size_t k = 0; k < tracedHits.size(); ++k) {
+        if (k + 8 < tracedHits.size()) __builtin_prefetch(&triRecords[tracedHits[k + 8].hit.hit.prim]);
+        TracedHit& th = tracedHits[k];
+        CellHit& h = th.hit.hit;
+        const float* tn = triRecords[h.prim].normal;
+        const double w0 = 1.0 - h.u - h.v, w1 = double(h.u), w2 = double(h.v);
+        double sn[3];
+        for (int c = 0; c < 3; ++c) sn[c] = double(tn[c]) * w0 + double(tn[3 + c]) * w1 + double(tn[6 + c]) * w2;
+        if (!(sn[0] * th.dx + sn[1] * th.dy + sn[2] * th.dz < 0)) h.prim = kBackFace;
       }
       // 3. Per vertex: emit I (sorted by cell: the reused and traced hits are each in (vertex, cell)
       // order), the mask and the row of A.
@@ -361,10 +373,11 @@ Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const 
         };
         for (;;) {
           const bool haveReused = ri < reusedHits.size() && reusedHits[ri].vertex == local;
-          const bool haveTraced = ti < tracedHits.size() && tracedHits[ti].vertex == local;
+          const bool haveTraced = ti < tracedHits.size() && tracedHits[ti].hit.vertex == local;
           if (!haveReused && !haveTraced) break;
-          const bool takeReused = haveReused && (!haveTraced || reusedHits[ri].hit.cell < tracedHits[ti].hit.cell);
-          const CellHit& h = takeReused ? reusedHits[ri++].hit : tracedHits[ti++].hit;
+          const bool takeReused =
+              haveReused && (!haveTraced || reusedHits[ri].hit.cell < tracedHits[ti].hit.hit.cell);
+          const CellHit& h = takeReused ? reusedHits[ri++].hit : tracedHits[ti++].hit.hit;
           const uint32_t j = h.cell;
           mask[j >> 5] |= 1u << (j & 31);
           ++blk.occludedRays;
