@@ -69,6 +69,22 @@ def test_progress_callback_and_cancel(bunny):
         pprt.bake(bunny, level=2, on_progress=lambda *a: False)
 
 
+def test_progress_callback_with_live_counters(bunny):
+    seen = []
+
+    def on_progress(level, stage, done, total, live):
+        seen.append((stage, live))
+
+    t = pprt.bake(bunny, level=2, bounces=3, threshold=0, on_progress=on_progress)
+    assert all(isinstance(live, pprt.BakeProgress) for _, live in seen)
+    rays = [live.rays_traced for stage, live in seen if stage == "trace"]
+    assert rays == sorted(rays)  # counts only grow within the one level
+    assert 0 < rays[-1] <= t.report["levels"][0]["rays_traced"]
+    ir = [live for stage, live in seen if stage == "ir"]
+    assert ir and all(live.bounce_cap == 3 and 0 <= live.bounce <= 3 for live in ir)
+    assert max(live.bounce for live in ir) >= 1
+
+
 def test_exception_in_callback_cancels_and_propagates(bunny):
     class Boom(Exception):
         pass

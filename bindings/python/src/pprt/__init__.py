@@ -13,6 +13,7 @@ Quick start::
 """
 
 from ._core import (
+    BakeProgress,
     Cancelled,
     Device,
     Environment,
@@ -30,6 +31,7 @@ from ._lib import library_path
 from ._version import __version__
 
 __all__ = [
+    "BakeProgress",
     "Cancelled",
     "Device",
     "Environment",

@@ -9,6 +9,7 @@ any order.
 from __future__ import annotations
 
 import enum
+import inspect
 import json
 import math
 import os
@@ -17,17 +18,18 @@ import threading
 import weakref
 from ctypes import POINTER, byref, c_char_p, c_float, c_int64, c_uint32, c_void_p
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, Callable, Optional, Sequence, Tuple, Union
+from typing import TYPE_CHECKING, Any, Callable, NamedTuple, Optional, Sequence, Tuple, Union
 
 import numpy as np
 
-from ._lib import LEVEL_CALLBACK, PROGRESS_CALLBACK, lib
+from ._lib import LEVEL_CALLBACK, PROGRESS_CALLBACK, BakeProgressC, lib
 
 if TYPE_CHECKING:  # pragma: no cover
     import pyopencl
     import pyopencl.array
 
 __all__ = [
+    "BakeProgress",
     "ErrorCode",
     "Error",
     "Cancelled",
@@ -982,6 +984,27 @@ class _InterruptGuard:
         self._active = False
 
 
+class BakeProgress(NamedTuple):
+    """Live counters of a running bake (``pprtGetBakeProgress``): rays traced so far in the level
+    being traced, and the deepest IR bounce reached in the level being shaded, of the cap."""
+
+    rays_traced: int
+    bounce: int
+    bounce_cap: int
+
+
+def _takes_five(f: Callable) -> bool:
+    """Whether ``f`` accepts a fifth positional argument (the live counters)."""
+    try:
+        params = list(inspect.signature(f).parameters.values())
+    except (TypeError, ValueError):
+        return False
+    if any(p.kind is p.VAR_POSITIONAL for p in params):
+        return False  # on_progress(*args): keep the four-argument form
+    positional = [p for p in params if p.kind in (p.POSITIONAL_ONLY, p.POSITIONAL_OR_KEYWORD)]
+    return len(positional) >= 5
+
+
 class _BakeState:
     def __init__(self, device: Device, on_level: Optional[Callable], on_progress: Optional[Callable], guard: _InterruptGuard):
         self.device = device
@@ -991,6 +1014,8 @@ class _BakeState:
         self.guard = guard
         self.last: Optional[Transport] = None
         self.exception: Optional[BaseException] = None
+        self.bake: Optional[int] = None  # the bake handle, for the live counters
+        self.wants_live = on_progress is not None and _takes_five(on_progress)
 
     def _stop(self) -> bool:
         return self.exception is not None or self.guard.check()
@@ -1022,7 +1047,12 @@ class _BakeState:
                 return 0
             if self.on_progress is None:
                 return 1
-            result = self.on_progress(level, (stage or b"").decode(), done, total)
+            args: list = [level, (stage or b"").decode(), done, total]
+            if self.wants_live:
+                p = BakeProgressC()
+                _check(lib.pprtGetBakeProgress(self.bake, byref(p)), self._dp)
+                args.append(BakeProgress(p.raysTraced, p.bounce, p.bounceCap))
+            result = self.on_progress(*args)
             if self._stop():
                 return 0
             return 0 if (result is not None and not result) else 1
@@ -1052,7 +1082,9 @@ def bake(
         on_level: ``on_level(transport, info)`` for every published level, on the baking thread; the
             transport is the level's own (keep it if you like). Return False to cancel.
         on_progress: ``on_progress(level, stage, done, total)`` with stage ``"trace"``, ``"ds"`` or
-            ``"ir"``; may run on a library thread. Return False to cancel.
+            ``"ir"``; may run on a library thread. Return False to cancel. A callable that takes a
+            fifth argument also gets the live counters, a :class:`BakeProgress` (rays traced,
+            bounce, bounce cap).
         **options: the library's other bake options: ``overlap``, ``skip_horizon``, ``skip_grey``,
             ``skip_unoccluded``, ``adaptive``, ``reuse_rays``, ``threads`` (ints/bools) and
             ``max_memory`` (bytes).
@@ -1095,6 +1127,7 @@ def bake(
             _check(lib.pprtSetBakeFloat(b, k.encode(), float(v)), d)
         guard = _InterruptGuard()
         state = _BakeState(dev, on_level, on_progress, guard)
+        state.bake = b
         level_cb = LEVEL_CALLBACK(state.level)
         progress_cb = PROGRESS_CALLBACK(state.progress)
         _check(lib.pprtSetBakeLevelCallback(b, level_cb, None), d)

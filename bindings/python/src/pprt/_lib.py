@@ -24,7 +24,7 @@ from ctypes import (
     c_void_p,
 )
 
-__all__ = ["lib", "library_path", "LevelInfoC", "LEVEL_CALLBACK", "PROGRESS_CALLBACK", "ERROR_CALLBACK"]
+__all__ = ["lib", "library_path", "LevelInfoC", "BakeProgressC", "LEVEL_CALLBACK", "PROGRESS_CALLBACK", "ERROR_CALLBACK"]
 
 
 def _find_library() -> str:
@@ -64,6 +64,12 @@ class LevelInfoC(Structure):
     ]
 
 
+class BakeProgressC(Structure):
+    """PPRTBakeProgress."""
+
+    _fields_ = [("raysTraced", c_int64), ("bounce", c_int), ("bounceCap", c_int)]
+
+
 LEVEL_CALLBACK = CFUNCTYPE(c_int, c_void_p, c_void_p, POINTER(LevelInfoC))
 PROGRESS_CALLBACK = CFUNCTYPE(c_int, c_void_p, c_int, c_char_p, c_double, c_double)
 ERROR_CALLBACK = CFUNCTYPE(None, c_void_p, c_int, c_char_p)
@@ -101,6 +107,7 @@ _signatures = {
     "pprtCommitBake": (_err, [_p]),
     "pprtExecuteBake": (_err, [_p, _P(_p)]),
     "pprtGetBakeReport": (_err, [_p, _P(c_char_p)]),
+    "pprtGetBakeProgress": (_err, [_p, _P(BakeProgressC)]),
     # transport
     "pprtRetainTransport": (_err, [_p]),
     "pprtReleaseTransport": (_err, [_p]),
