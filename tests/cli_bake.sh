@@ -2,6 +2,7 @@
 # End to end through the CLI: bake + relight a real mesh, the report, progressive per-level files,
 # and bad input: a clear message naming the file, a non-zero exit, and no output left behind.
 set -euo pipefail
+trap 'echo "cli_bake.sh: failed at line $LINENO: $BASH_COMMAND" >&2' ERR
 pprt="$PPRT_BIN/pprt"
 data="${PPRT_DATA_DIR:?PPRT_DATA_DIR must point at the shared data}"
 work=$(mktemp -d)

@@ -5,6 +5,7 @@
 # OpenCL error, hung, killed) ends the job with a message naming the rank, within a bounded time;
 # --resume continues from the levels already written and still equals the single-node bake.
 set -euo pipefail
+trap 'echo "cli_cluster.sh: failed at line $LINENO: $BASH_COMMAND" >&2' ERR
 pprt="$PPRT_BIN/pprt"
 cluster="${PPRT_BUILD_DIR:?}/apps/pprt-cluster/pprt-cluster"
 if [ ! -x "$cluster" ]; then echo "cli_cluster: pprt-cluster not built (PPRT_BUILD_CLUSTER=OFF); skipped"; exit 0; fi

@@ -2,6 +2,7 @@
 # Installs the build into a temporary prefix and builds examples/minimal.c against the installed
 # copy three ways: pkg-config, find_package(pprt), and checks the soname and exported symbols.
 set -euo pipefail
+trap 'echo "cli_install.sh: failed at line $LINENO: $BASH_COMMAND" >&2' ERR
 prefix=$(mktemp -d)
 work=$(mktemp -d)
 trap 'rm -rf "$prefix" "$work"' EXIT

@@ -3,6 +3,7 @@
 # valid PNGs (and EXR) of the expected sizes, and failures (a bad environment, a missing level)
 # exit non-zero and leave no output.
 set -euo pipefail
+trap 'echo "cli_render.sh: failed at line $LINENO: $BASH_COMMAND" >&2' ERR
 pprt="$PPRT_BIN/pprt"
 data="${PPRT_DATA_DIR:-$PPRT_SOURCE_DIR/../shared/data}"
 work=$(mktemp -d)

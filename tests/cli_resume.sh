@@ -2,6 +2,7 @@
 # A progressive bake killed with a real signal mid-way resumes from its last completed level and
 # ends with the same result as an uninterrupted bake; no torn file is ever left under a final name.
 set -euo pipefail
+trap 'echo "cli_resume.sh: failed at line $LINENO: $BASH_COMMAND" >&2' ERR
 pprt="$PPRT_BIN/pprt"
 data="${PPRT_DATA_DIR:?}"
 mesh="$data/meshes/bun_zipper_res2.ply"
