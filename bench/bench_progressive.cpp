@@ -30,19 +30,23 @@ int main(int argc, char** argv) {
     else if (a[0] != '-') mesh = a;
   }
   if (mesh.empty()) {
-    std::fprintf(stderr, "usage: pprt-bench-progressive MESH [--levels 4] [--bounces 2] [--csv FILE] [--only cold-off|warm-off|warm-on]\n");
+    std::fprintf(stderr, "usage: pprt-bench-progressive MESH [--levels 4] [--bounces 2] [--csv FILE] [--only cold-off|warm-off|warm-on|again-off]\n");
     return 2;
   }
   const char* paper[] = {"456", "1407", "5566", "26496", "-", "-"};  // Table 2, V2, 17,730-vertex bunny, 12 nodes
   FILE* out = std::fopen(csv.c_str(), "w");
   if (out) std::fprintf(out, "cache,overlap,level,cells,rays_traced,rays_reused,published_ms,paper_v2_ms\n");
   std::string cold = "/tmp/pprt-bench-cold-cache-" + std::to_string(getpid());
+  // "again": a second bake in the same process after reloading the scene, as in an editing session
+  // (the device and its programs are ready; the first bake's times include loading the cached
+  // programs alongside the BVH build).
   struct Config {
     const char* cache;
     bool overlap;
-  } configs[] = {{"cold", false}, {"warm", false}, {"warm", true}};  // off is the default on a CPU device
-  std::printf("%s, %d bounces, grey albedo 0.8; times from the bake call (scene loaded, device created)\n", mesh.c_str(),
-              bounces);
+  } configs[] = {{"cold", false}, {"warm", false}, {"warm", true}, {"again", false}};  // off: the CPU default
+  std::printf("%s, %d bounces, grey albedo 0.8; times from the bake call (scene loaded, device created; "
+              "\"again\": the process's second bake, scene reloaded)\n",
+              mesh.c_str(), bounces);
   std::printf("%-5s %-8s %6s %6s %10s %10s %12s %14s\n", "cache", "overlap", "level", "cells", "new rays", "reused",
               "published ms", "paper V2 ms");
   for (const Config& c : configs) {
@@ -56,6 +60,7 @@ int main(int argc, char** argv) {
         std::system(("rm -rf " + cold + " && mkdir -p " + cold).c_str());
         setenv("POCL_CACHE_DIR", cold.c_str(), 1);
       }
+      const bool again = std::string(c.cache) == "again";
       auto scene = std::make_shared<SceneData>(loadScene(mesh));
       for (float& a : scene->albedo) a = 0.8f;
       auto dev = std::make_shared<ClDevice>(std::map<std::string, std::string>{}, nullptr);
@@ -64,6 +69,11 @@ int main(int argc, char** argv) {
       o.bounces = bounces;
       o.progressive = true;
       o.overlap = c.overlap;
+      if (again) {
+        runBake(dev, scene, o, BakeCallbacks{});
+        scene = std::make_shared<SceneData>(loadScene(mesh));  // the edited model
+        for (float& a : scene->albedo) a = 0.8f;
+      }
       BakeCallbacks cb;
       cb.onLevel = [&](const std::shared_ptr<Transport>&, const LevelReport& r) {
         char line[256];

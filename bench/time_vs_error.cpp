@@ -492,8 +492,9 @@ int main(int argc, char** argv) {
       << "Made by `" << command << "` on " << date << ", run from the repository root (with the usual build folder: "
       << "`cmake --build build --target pprt-time-vs-error && build/bench/pprt-time-vs-error`; `--quick` for a "
       << "one-minute smoke run) on " << threads << " threads, " << hostName() << ", OpenCL device " << dev->name()
-      << ". The machine was shared: load average " << fmt("%.1f", loadStart) << " at the start, " << fmt("%.1f", loadEnd)
-      << " at the end (on " << hardwareThreads() << " cores), so the times are upper bounds. "
+      << ". Load average " << fmt("%.1f", loadStart) << " at the start, " << fmt("%.1f", loadEnd) << " at the end (on "
+      << hardwareThreads() << " cores; the sweep itself keeps " << threads
+      << " threads busy, and a load well above that means the machine was shared and the times are upper bounds). "
       << "Full data: [time_vs_error.csv](time_vs_error.csv).\n\n"
       << "![bake time vs relative RMSE](time_vs_error.png)\n\n"
       << "Error = per-vertex luminance against a path-traced reference (`lib/reference`: double precision, "
