@@ -196,10 +196,12 @@ Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const 
     std::vector<std::pair<uint32_t, float>> pairs;
     std::vector<CellRun> runs;
     // Per block: the rays to trace and the hits, each in (vertex, cell) order; vertex = index in the block.
-    struct PendingRay {
-      uint32_t vertex, cell;
+    struct PendingRay {  // 8 bytes: a block's rays are written once and read once, ~28M at level 4
+      uint32_t cell;
+      uint8_t vertex;  // < kBlockVertices
       Horizon side;
     };
+    static_assert(kBlockVertices <= 256, "PendingRay::vertex is one byte");
     struct BlockHit {
       uint32_t vertex;
       CellHit hit;
@@ -207,6 +209,7 @@ Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const 
     struct TracedHit {
       BlockHit hit;
       double dx, dy, dz;  // the ray direction, for the back-face test
+      uint32_t tri[3];    // the hit triangle's vertices, copied by the back-face pass
     };
     std::vector<PendingRay> pending;
     std::vector<BlockHit> reusedHits;
@@ -267,7 +270,7 @@ Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const 
               if (pe < pend && pe->cell == parent) reusedHits.push_back({local, {j, pe->prim, pe->u, pe->v, run.side}});
               ++blk.raysReused;
             } else {
-              pending.push_back({local, j, run.side});
+              pending.push_back({j, uint8_t(local), run.side});
             }
           }
         }
@@ -331,8 +334,11 @@ Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const 
           rtcIntersect1(bvh.handle(), &ctx, &rh);
           if (rh.hit.geomID == RTC_INVALID_GEOMETRY_ID) continue;  // grazing disagreement: treat as open
           const PendingRay& pr = pending[i + size_t(l)];
-          tracedHits.push_back(
-              {{pr.vertex, {pr.cell, rh.hit.primID, rh.hit.u, rh.hit.v, pr.side}}, dirs[l].x, dirs[l].y, dirs[l].z});
+          tracedHits.push_back({{pr.vertex, {pr.cell, rh.hit.primID, rh.hit.u, rh.hit.v, pr.side}},
+                                dirs[l].x,
+                                dirs[l].y,
+                                dirs[l].z,
+                                {0, 0, 0}});
         }
       }
       // 2b. One-sided surfaces, judged by the shading normal at the hit (DESIGN §1). A pass of its
@@ -342,7 +348,9 @@ Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const 
         if (k + 8 < tracedHits.size()) __builtin_prefetch(&triRecords[tracedHits[k + 8].hit.hit.prim]);
         TracedHit& th = tracedHits[k];
         CellHit& h = th.hit.hit;
-        const float* tn = triRecords[h.prim].normal;
+        const TriangleRecord& rec = triRecords[h.prim];
+        const float* tn = rec.normal;
+        for (int c = 0; c < 3; ++c) th.tri[c] = rec.vertex[c];
         const double w0 = 1.0 - h.u - h.v, w1 = double(h.u), w2 = double(h.v);
         double sn[3];
         for (int c = 0; c < 3; ++c) sn[c] = double(tn[c]) * w0 + double(tn[3 + c]) * w1 + double(tn[6 + c]) * w2;
@@ -377,6 +385,7 @@ Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const 
           if (!haveReused && !haveTraced) break;
           const bool takeReused =
               haveReused && (!haveTraced || reusedHits[ri].hit.cell < tracedHits[ti].hit.hit.cell);
+          const uint32_t* t = takeReused ? nullptr : tracedHits[ti].tri;
           const CellHit& h = takeReused ? reusedHits[ri++].hit : tracedHits[ti++].hit.hit;
           const uint32_t j = h.cell;
           mask[j >> 5] |= 1u << (j & 31);
@@ -391,7 +400,7 @@ Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const 
           const double* W = &cl.vectorIrradiance[3 * size_t(j)];
           const double F = h.side == Horizon::Above ? n.x * W[0] + n.y * W[1] + n.z * W[2] : clippedCosine(cl, j, n);
           const float w = float(F / kPi);
-          const uint32_t* t = triRecords[h.prim].vertex;
+          if (!t) t = triRecords[h.prim].vertex;
           addPair(t[0], w * (1.0f - h.u - h.v));
           addPair(t[1], w * h.u);
           addPair(t[2], w * h.v);
