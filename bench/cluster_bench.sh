@@ -52,9 +52,11 @@ for scene in bunny_plane box; do
   mpi 3 $scene.ply --max-level $R --bounces 8 --mode auto -o a_$scene.pprt | grep -E "^model" || true
 done
 
-# 2. Broadcasts with and without zlib (V1 on the bunny on a plane).
+# 2. Broadcasts with and without zlib (V1 on the bunny on a plane; section 1 ran --compress auto).
+echo "== V1 with zlib forced on"
+mpi 3 bunny_plane.ply --max-level $R --bounces 8 --mode v1 --compress on -o zlib_bunny_plane.pprt | grep -E "ready" || true
 echo "== V1 without zlib"
-mpi 3 bunny_plane.ply --max-level $R --bounces 8 --mode v1 --no-compress -o raw_bunny_plane.pprt | grep -E "ready" || true
+mpi 3 bunny_plane.ply --max-level $R --bounces 8 --mode v1 --compress off -o raw_bunny_plane.pprt | grep -E "ready" || true
 
 # 3. Time to each level, P = 1..4, on the bunny (auto: V2, the last level by the model).
 for p in 1 2 3 4; do

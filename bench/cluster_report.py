@@ -79,7 +79,7 @@ md.append("")
 md.append("## Broadcasts per level (V1, bunny on a plane, P = 3)\n")
 md.append("| level | raw bytes | zlib bytes | ratio | compress (ms) | broadcast wall, zlib (ms) | broadcast wall, raw (ms) | level time zlib / raw (ms) |")
 md.append("|---|---|---|---|---|---|---|---|")
-z, raw = load("m_bunny_plane_v1"), load("raw_bunny_plane")
+z, raw = load("zlib_bunny_plane"), load("raw_bunny_plane")
 rows = []
 if z and raw:
     for Lz, Lr in zip(z["levels"], raw["levels"]):
@@ -100,7 +100,14 @@ write_csv("cluster_bcast.csv", ["level", "raw_bytes", "zlib_bytes", "ratio", "co
 if z:
     md.append("\nCalibration at start-up: broadcast %.0f MB/s, gather %.0f MB/s (shared memory, 3 ranks on 2 cores).\n" % (
         z["calibration"]["bcast_mb_per_s"], z["calibration"]["p2p_mb_per_s"]))
-    md.append("### Computation to communication per pass (V1, bunny on a plane, last level)\n")
+auto_v1 = load("m_bunny_plane_v1")
+if auto_v1 and isinstance(auto_v1.get("compress"), str):
+    chosen = auto_v1.get("compress_chosen", {})
+    md.append("`--compress auto` (the default, used by every other run here) chose: %s; the V1 run above took %.0f ms "
+              "to its last level with it.\n" % (", ".join("%s %s" % (k, "zlib" if v else "raw") for k, v in chosen.items())
+                                                 or "no broadcast large enough to decide",
+                                                 auto_v1["levels"][-1]["level_ms"]))
+    md.append("### Computation to communication per pass (V1 with zlib forced on, bunny on a plane, last level)\n")
     md.append("Worker compute time over the rest of the pass's worker time (waiting, messages, decompression); "
               "broadcast passes are all communication.\n")
     md.append("| pass | tasks | wall (ms) | worker compute (ms) | computation : communication |")

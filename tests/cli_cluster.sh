@@ -25,13 +25,19 @@ opts=(--max-level 2 --bounces 8 -q --heartbeat-timeout 20)
 
 # Same answer as the single-node bake, every mode, every level; a shuffled task order for v2.
 mpi scene.ply "${opts[@]}" --mode v1 -o v1.pprt
+# zlib forced on (auto, the default, leaves it off where the link is faster than zlib, as here).
+mpi scene.ply "${opts[@]}" --mode v1 --compress on -o v1z.pprt
 mpi scene.ply "${opts[@]}" --mode v2 -o v2.pprt --shuffle-tasks 17
 mpi scene.ply "${opts[@]}" --mode auto -o auto.pprt > /dev/null
 # Other rank counts: 2 (one worker) and 4 (three workers; the 2 cores oversubscribed, tiny scene).
 timeout 120 mpiexec -n 2 "$cluster" scene.ply "${opts[@]}" --mode v1 -o p2.pprt --shuffle-tasks 5
 timeout 120 mpiexec -n 4 "$cluster" scene.ply "${opts[@]}" --mode v1 -o p4.pprt --shuffle-tasks 9
 timeout 120 mpiexec -n 4 "$cluster" scene.ply "${opts[@]}" --mode v2 -o p4v2.pprt
-for m in v1 v2 auto p2 p4 p4v2; do
+grep -q '"compress": "on"' v1z.report.json || fail "v1z report does not say zlib was on"
+python3 -c "import json; j=json.load(open('v1z.report.json')); assert sum(p['bcast']['sent_bytes'] < p['bcast']['raw_bytes'] for L in j['levels'] for p in L['passes'] if 'bcast' in p) > 0" \
+  || fail "zlib on: no broadcast was compressed"
+grep -q '"compress": "auto"' v1.report.json || fail "the default is not --compress auto"
+for m in v1 v1z v2 auto p2 p4 p4v2; do
   same "$m.pprt" ref.pprt
   for r in 0 1 2; do same "$m.L$r.pprt" "ref.L$r.pprt"; done
 done

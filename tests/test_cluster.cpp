@@ -293,6 +293,18 @@ TEST_CASE("threshold model: costs move the predictions the right way; the foreca
   dense.nnz *= 4;
   CHECK(predictV2(L, c, s, 0).irMs * 3 < predictV2(dense, c, s, 0).irMs);
   CHECK(predictV2(dense, c, s, 0).irMs - v2.irMs > predictV1(dense, c, s, 0).irMs - v1.irMs);
+  // Broadcasts: zlib pays on Gigabit at these speeds and ratios, not on a link 20x faster than zlib;
+  // auto takes the faster of the two in both cases.
+  {
+    const double bytes = 64e6;
+    Costs on = c, off = c, autoZ = c;
+    on.compress = true, off.compress = false, autoZ.compressAuto = true;
+    CHECK(broadcastMs(bytes, 2, on, s) < broadcastMs(bytes, 2, off, s));
+    CHECK(broadcastMs(bytes, 2, autoZ, s) == Approx(broadcastMs(bytes, 2, on, s)));
+    for (Costs* k : {&on, &off, &autoZ}) k->bcastBytesPerMs = 20 * c.compressBytesPerMs;
+    CHECK(broadcastMs(bytes, 2, off, s) < broadcastMs(bytes, 2, on, s));
+    CHECK(broadcastMs(bytes, 2, autoZ, s) == Approx(broadcastMs(bytes, 2, off, s)));
+  }
   // The previous level's master work delays both modes' publication alike.
   CHECK(predictV2(L, c, s, v2.traceMs + 500).waitMs == Approx(500));
   // Forecast: 4x the cells, tested fraction toward one half, sparsity and nnz following the trend.

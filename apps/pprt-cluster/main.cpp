@@ -34,7 +34,13 @@ int main(int argc, char** argv) {
   app.add_option("--timeline", o.timeline, "prefix of the timeline CSV/PNG and the levels CSV (default: OUTPUT.timeline)");
   app.add_option("--report", o.report, "JSON report (default: OUTPUT.report.json)");
   bool noCompress = false, noAdaptive = false, noSkipHorizon = false, noSkipGrey = false, noSkipUnoccluded = false, noReuse = false;
-  app.add_flag("--no-compress", noCompress, "broadcast raw instead of zlib (measurement)");
+  std::string compress = "auto";
+  app.add_option("--compress", compress,
+                 "zlib for broadcasts: auto (whichever the broadcast model says is faster on this run's measured "
+                 "link), on, off")
+      ->check(CLI::IsMember({"auto", "on", "off"}))
+      ->capture_default_str();
+  app.add_flag("--no-compress", noCompress, "the same as --compress off");
   app.add_flag("--no-adaptive", noAdaptive, "run every bounce up to --bounces");
   app.add_flag("--no-skip-horizon", noSkipHorizon, "trace cells below the horizon too");
   app.add_flag("--no-skip-grey", noSkipGrey, "three channels for a grey albedo");
@@ -77,7 +83,7 @@ int main(int argc, char** argv) {
   predict->add_option("--levels", levelRange)->expected(2);
   predict->add_option("--json", predictOut, "also write the prediction as JSON");
   CLI11_PARSE(app, argc, argv);
-  o.compress = !noCompress;
+  o.compress = noCompress || compress == "off" ? 0 : compress == "on" ? 1 : -1;
   o.adaptive = !noAdaptive;
   o.skipHorizon = !noSkipHorizon;
   o.skipGrey = !noSkipGrey;

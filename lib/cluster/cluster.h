@@ -26,7 +26,10 @@ struct ClusterOptions {
   int maxLevel = 4, bounces = 8;
   double threshold = 1e-3;
   bool adaptive = true, skipHorizon = true, skipGrey = true, skipUnoccluded = true, reuseRays = true;
-  bool resume = false, compress = true, quiet = false;
+  bool resume = false, quiet = false;
+  // zlib for broadcasts: 1 on, 0 off, -1 auto = per kind of broadcast (A, T0, T_b), whichever the
+  // broadcast model says is faster with this run's measured bandwidth and zlib speed and ratio.
+  int compress = -1;
   int threads = 0;               // per rank; 0 = the node's cores / ranks on the node
   std::string timeline;          // prefix for PREFIX.csv, PREFIX.png, PREFIX.levels.csv (default: the output's)
   std::string report;            // JSON report path (default: PREFIX.json)

@@ -397,7 +397,38 @@ private:
     costs_.p2pBytesPerMs = double(n) / std::max(1e-3, c_.now() - t0);
     waiting_.push_back(1);
     std::sort(waiting_.begin(), waiting_.end());
-    costs_.compress = c_.opt.compress;
+    costs_.compress = c_.opt.compress == 1;
+    costs_.compressAuto = c_.opt.compress < 0;
+  }
+
+  // Whether to zlib a broadcast of this kind (0 A, 1 T0, 2 T_b): as --compress says, or in auto
+  // mode the faster by the broadcast model, from the calibrated bandwidth and zlib's speed and ratio
+  // on a sample of the first such broadcast (then kept for the run: the data's kind decides).
+  bool compressBroadcast(const Bytes& data, int kind) {
+    if (c_.opt.compress >= 0) return c_.opt.compress == 1;
+    if (autoCompress_[kind] >= 0) return autoCompress_[kind] == 1;
+    if (data.size() < (size_t(64) << 10)) return false;  // too small to matter: decide on a later one
+    const size_t n = std::min(data.size(), size_t(256) << 10);
+    Timer t;
+    Block b = encodeBlock(data.data(), n, true);
+    const double cms = t.ms();
+    std::vector<uint8_t> back(n);
+    Timer d;
+    decodeBlock(b.payload.data(), b.payload.size(), b.compressed != 0, back.data(), n);
+    compressSamples_.push_back({double(n), cms, d.ms()});
+    const double ratio = double(n) / double(std::max<size_t>(1, b.payload.size()));
+    Costs k = currentCosts();
+    k.compressAuto = false;
+    k.compress = true;
+    const double with = broadcastMs(double(data.size()), ratio, k, setup());
+    k.compress = false;
+    const double without = broadcastMs(double(data.size()), 1, k, setup());
+    autoCompress_[kind] = with < without ? 1 : 0;
+    static const char* names[] = {"A", "T0", "T_b"};
+    log("broadcast: %s %s zlib (model for %.1f MB: %.0f ms with, ratio %.2f at %.0f MB/s, %.0f ms without, link %.0f MB/s)\n",
+        names[kind], with < without ? "with" : "without", double(data.size()) / 1e6, with, ratio, k.compressBytesPerMs / 1e3,
+        without, k.bcastBytesPerMs / 1e3);
+    return autoCompress_[kind] == 1;
   }
 
   // PoCL compiles each kernel's work-group function on its first launch (~0.1 s each): done once here
@@ -944,9 +975,10 @@ private:
       ps.name = "bcast A";
       ps.level = level;
       ps.startMs = c_.now();
-      ps.bcast = broadcast(level, 0, kBcastA, data, {}, c_.opt.compress);
+      const bool zlib = compressBroadcast(data, 0);
+      ps.bcast = broadcast(level, 0, kBcastA, data, {}, zlib);
       ps.endMs = c_.now();
-      noteBcast(ps.bcast, 0);
+      noteBcast(ps.bcast, 0, zlib);
       run.passes.push_back(ps);
     }
     const size_t chunkFloats = size_t(ch) * nv_ * kIrWidth;
@@ -970,9 +1002,10 @@ private:
       bs.level = level;
       bs.bounce = b;
       bs.startMs = c_.now();
-      bs.bcast = broadcast(level, b, kBcastT, data, cw.take(), c_.opt.compress);
+      const bool zlib = compressBroadcast(data, b == 1 ? 1 : 2);
+      bs.bcast = broadcast(level, b, kBcastT, data, cw.take(), zlib);
       bs.endMs = c_.now();
-      noteBcast(bs.bcast, b == 1 ? 1 : 2);
+      noteBcast(bs.bcast, b == 1 ? 1 : 2, zlib);
       run.passes.push_back(bs);
       data = Bytes();
       // IR pass: row ranges of A on demand.
@@ -1023,10 +1056,10 @@ private:
     return T;
   }
 
-  void noteBcast(const BcastStats& st, int what) {
+  void noteBcast(const BcastStats& st, int what, bool compressed) {
     if (st.rawBytes < 4096) return;
     double ratio = double(st.rawBytes) / double(std::max<uint64_t>(1, st.sentBytes));
-    if (!c_.opt.compress) return;
+    if (!compressed) return;
     if (what == 0) costs_.ratioA = ratio, haveBcastA_ = true;
     if (what == 1) costs_.ratioT0 = ratio, haveBcastT0_ = true;
     if (what == 2) costs_.ratioTb = ratio, haveBcastTb_ = true;
@@ -1271,7 +1304,14 @@ private:
     j["max_level"] = c_.opt.maxLevel;
     j["bounces"] = c_.bake.bounces;
     j["threshold"] = c_.bake.threshold;
-    j["compress"] = c_.opt.compress;
+    j["compress"] = c_.opt.compress < 0 ? "auto" : c_.opt.compress ? "on" : "off";
+    if (c_.opt.compress < 0) {
+      json chosen;
+      const char* names[] = {"A", "T0", "T_b"};
+      for (int k = 0; k < 3; ++k)
+        if (autoCompress_[k] >= 0) chosen[names[k]] = autoCompress_[k] == 1;
+      j["compress_chosen"] = chosen;
+    }
     j["setup_ms"] = setupMs_;
     j["resumed_from_level"] = resumedFrom_;
     j["calibration"] = {{"bcast_mb_per_s", costs_.bcastBytesPerMs / 1e3}, {"p2p_mb_per_s", costs_.p2pBytesPerMs / 1e3}};
@@ -1334,6 +1374,7 @@ private:
   Meter meter_;
   Costs costs_;
   bool haveBcastA_ = false, haveBcastT0_ = false, haveBcastTb_ = false;
+  int autoCompress_[3] = {-1, -1, -1};  // --compress auto: the choice per kind of broadcast, -1 = not yet
   std::vector<std::array<double, 3>> compressSamples_;
   Fit fitTrace_, fitDs_, fitIrMaster_, fitIrWorker_, fitPublish_;
 };

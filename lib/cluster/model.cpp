@@ -48,7 +48,8 @@ nlohmann::json Costs::json() const {
           {"ratio_Tb", ratioTb},
           {"publish_mb_per_s", publishBytesPerMs / 1e3},
           {"publish_fixed_ms", publishFixedMs},
-          {"compress", compress}};
+          {"compress", compress},
+          {"compress_auto", compressAuto}};
 }
 
 nlohmann::json Prediction::json() const {
@@ -62,6 +63,13 @@ double safeDiv(double a, double b) { return b > 0 ? a / b : 0.0; }
 
 double broadcastMs(double bytes, double ratio, const Costs& c, const Setup& s) {
   if (bytes <= 0) return 0;
+  if (c.compressAuto) {
+    Costs on = c, off = c;
+    on.compressAuto = off.compressAuto = false;
+    on.compress = true;
+    off.compress = false;
+    return std::min(broadcastMs(bytes, ratio, on, s), broadcastMs(bytes, ratio, off, s));
+  }
   const double r = c.compress ? std::max(ratio, 1.0) : 1.0;
   const double comp = c.compress ? safeDiv(bytes, c.compressBytesPerMs) : 0.0;
   const double wire = safeDiv(bytes / r, c.bcastBytesPerMs);

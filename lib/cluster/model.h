@@ -55,6 +55,9 @@ struct Costs {
   double publishBytesPerMs = 0;  // writing a level's .pprt (compressed, atomic): fixed + bytes / rate
   double publishFixedMs = 0;
   bool compress = true;
+  // --compress auto: each broadcast is sent the faster way by this model (compressAuto overrides
+  // compress in broadcastMs).
+  bool compressAuto = false;
   nlohmann::json json() const;
 };
 

@@ -250,7 +250,10 @@ std::string predictSetup(const std::string& reportPath, int nodes, double linkMB
   c.ratioT0 = cj.value("ratio_T0", 1.0);
   c.ratioTb = cj.value("ratio_Tb", 1.0);
   c.publishBytesPerMs = cj.value("publish_mb_per_s", 0.0) * 1e3;
-  c.compress = j.value("compress", true);
+  // "compress": "auto" | "on" | "off" (older reports: a bool). Auto: the faster way per broadcast.
+  const nlohmann::json& cz = j.contains("compress") ? j["compress"] : nlohmann::json(true);
+  c.compress = cz.is_boolean() ? cz.get<bool>() : cz.is_string() && cz.get<std::string>() == "on";
+  c.compressAuto = cz.is_string() && cz.get<std::string>() == "auto";
   // Gigabit: a large MPICH broadcast (scatter + ring allgather) costs about 2 n / link per rank;
   // the gather into the master shares its one link.
   c.bcastBytesPerMs = linkMBs * 1e3 / 2;
