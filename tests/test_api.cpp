@@ -6,6 +6,7 @@
 #include <cstdio>
 #include <cstring>
 #include <fstream>
+#include <limits>
 #include <string>
 #include <vector>
 
@@ -112,6 +113,27 @@ TEST_CASE("handles can be released in any order and results outlive their parent
   CHECK(pprtRelight(t, e, rgb, 18) == PPRT_ERROR_NONE);
   CHECK(rgb[0] == Approx(1.6f).epsilon(1e-5));  // default albedo 0.8 * 2
   CHECK(pprtRelight(t, e, rgb, 17) == PPRT_ERROR_INVALID_ARGUMENT);
+  // From a host array of cell radiance: the environment's projection gives the same bits; the
+  // caller's own light (here twice as bright in red) gives its own result; bad lights are refused.
+  {
+    int64_t cells = 0;
+    REQUIRE(pprtGetTransportInt(t, "cells", &cells) == PPRT_ERROR_NONE);
+    std::vector<float> light(size_t(3 * cells));
+    REQUIRE(pprtProjectEnvironment(e, 1, light.data(), light.size()) == PPRT_ERROR_NONE);
+    float fromArray[18];
+    CHECK(pprtRelightArray(t, light.data(), light.size(), fromArray, 18) == PPRT_ERROR_NONE);
+    CHECK(std::memcmp(fromArray, rgb, sizeof rgb) == 0);
+    for (size_t j = 0; j < size_t(cells); ++j) light[3 * j] *= 2;
+    CHECK(pprtRelightArray(t, light.data(), light.size(), fromArray, 18) == PPRT_ERROR_NONE);
+    CHECK(fromArray[0] == Approx(2 * rgb[0]).epsilon(1e-6));
+    CHECK(fromArray[1] == rgb[1]);
+    CHECK(pprtRelightArray(t, light.data(), light.size() - 3, fromArray, 18) == PPRT_ERROR_INVALID_ARGUMENT);
+    CHECK(pprtRelightArray(t, light.data(), light.size(), fromArray, 17) == PPRT_ERROR_INVALID_ARGUMENT);
+    light[3 * 5 + 2] = std::numeric_limits<float>::quiet_NaN();
+    CHECK(pprtRelightArray(t, light.data(), light.size(), fromArray, 18) == PPRT_ERROR_INVALID_ARGUMENT);
+    CHECK_THAT(pprtGetLastErrorMessage(dev), Catch::Matchers::Contains("light of cell 5 (channel 2) is not finite"));  // dev lives on in t
+    CHECK(pprtRelightArray(t, nullptr, 0, fromArray, 18) == PPRT_ERROR_INVALID_ARGUMENT);
+  }
   CHECK(pprtReleaseTransport(t) == PPRT_ERROR_NONE);
   CHECK(pprtReleaseEnvironment(e) == PPRT_ERROR_NONE);
 }

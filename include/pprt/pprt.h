@@ -203,6 +203,11 @@ PPRT_API PPRTError pprtProjectEnvironment(PPRTEnvironment env, int level, float*
 
 /* radiance[3*v + c] = sum_j T[c'][v][j] * L_j[c] (c' = 0 for a grey transport). Host output. */
 PPRT_API PPRTError pprtRelight(PPRTTransport transport, PPRTEnvironment env, float* rgb, size_t count);
+/* The same from a host array of cell radiance: light is 3*cells floats ([cell][rgb], e.g. from
+ * pprtProjectEnvironment, or the caller's own lights), every value finite (else INVALID_ARGUMENT,
+ * naming the first bad cell); rgb receives 3*vertices floats. */
+PPRT_API PPRTError pprtRelightArray(PPRTTransport transport, const float* light, size_t lightCount, float* rgb,
+                                    size_t count);
 /* On the device: light is 3*cells floats ([cell][rgb]) at byte offset lightOffset, out receives
  * 3*vertices floats at outOffset. queue must be the device's queue (or NULL for it); the call
  * enqueues and returns without waiting. */

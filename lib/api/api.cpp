@@ -713,6 +713,28 @@ PPRTError pprtRelight(PPRTTransport transport, PPRTEnvironment env, float* rgb, 
   PPRT_CATCH
 }
 
+PPRTError pprtRelightArray(PPRTTransport transport, const float* light, size_t lightCount, float* rgb, size_t count) {
+  PPRT_TRY(deviceOf(transport))
+  PPRT_CHECK_NULL(transport, "transport");
+  PPRT_CHECK_NULL(light, "light");
+  PPRT_CHECK_NULL(rgb, "rgb");
+  const Transport& t = *transport->transport;
+  if (lightCount != size_t(3) * t.cells)
+    fail(PPRT_ERROR_INVALID_ARGUMENT, "lightCount is " + std::to_string(lightCount) + ", expected 3 * cells = " +
+                                          std::to_string(size_t(3) * t.cells) + " (a level-" + std::to_string(t.level) +
+                                          " transport)");
+  if (count != size_t(3) * t.vertices)
+    fail(PPRT_ERROR_INVALID_ARGUMENT, "count is " + std::to_string(count) + ", expected 3 * vertices = " +
+                                          std::to_string(size_t(3) * t.vertices));
+  for (size_t i = 0; i < lightCount; ++i)
+    if (!std::isfinite(light[i]))
+      fail(PPRT_ERROR_INVALID_ARGUMENT, "light of cell " + std::to_string(i / 3) + " (channel " + std::to_string(i % 3) +
+                                            ") is not finite");
+  std::vector<float> out = relightHost(t, std::vector<float>(light, light + lightCount));
+  std::memcpy(rgb, out.data(), out.size() * sizeof(float));
+  PPRT_CATCH
+}
+
 PPRTError pprtRelightCL(PPRTTransport transport, struct _cl_mem* light, size_t lightOffset, struct _cl_mem* out,
                         size_t outOffset, struct _cl_command_queue* queue) {
   PPRT_TRY(deviceOf(transport))

@@ -73,3 +73,24 @@ def test_relight_into_out_and_radiance_ply(device, small_transport, tmp_path):
         bad = out.copy()
         bad[7, 1] = np.inf
         small_transport.save_radiance_ply(bad, tmp_path / "bad.ply")
+
+
+def test_relight_from_a_host_light_array(device, small_transport):
+    """A host (cells, 3) array goes through pprtRelightArray (no pyopencl needed): the environment's
+    own projection gives the same bits as relighting with the environment; bad lights are refused."""
+    env = pprt.Environment.load(data_file("envmaps", "rnl_cross.hdr"), device=device)
+    expected = small_transport.relight(env)
+    light = env.project(small_transport.level)
+    np.testing.assert_array_equal(small_transport.relight(light), expected)
+    np.testing.assert_array_equal(small_transport.relight(light.reshape(-1)), expected)  # flat 3*cells
+    brighter = light.copy()
+    brighter[:, 0] *= 2
+    got = small_transport.relight(brighter)
+    np.testing.assert_allclose(got[:, 0], 2 * expected[:, 0], rtol=1e-6)
+    np.testing.assert_array_equal(got[:, 1:], expected[:, 1:])
+    with pytest.raises(pprt.Error, match="must have shape"):
+        small_transport.relight(light[:-1])
+    bad = light.copy()
+    bad[9, 2] = np.nan
+    with pytest.raises(pprt.Error, match="light of cell 9 \\(channel 2\\) is not finite"):
+        small_transport.relight(bad)

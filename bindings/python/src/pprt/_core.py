@@ -766,12 +766,7 @@ class Transport(_Handle):
         cells = self.cell_count
         arr = _float_array("light", light, (cells, 3)) if np.ndim(light) == 2 else _float_array("light", light, (3 * cells,))
         rgb = self._host_out(out)
-        cla = _pyopencl_array_module(required=True, why="relighting from a host light array")
-        q = self.device.cl_queue
-        d_light = cla.to_device(q, arr)
-        d_out = cla.empty(q, (self.vertex_count, 3), np.float32)
-        self._relight_cl(d_light, q, d_out)
-        d_out.get(queue=q, ary=rgb.reshape(self.vertex_count, 3))
+        _check(lib.pprtRelightArray(self._h, _floats(arr), arr.size, _floats(rgb), rgb.size), self._dp)
         return rgb
 
     def _relight_cl(self, light: Any, queue: Any, out: Any) -> Any:

@@ -130,6 +130,7 @@ _signatures = {
     # relight
     "pprtRelight": (_err, [_p, _p, _P(c_float), c_size_t]),
     "pprtRelightCL": (_err, [_p, _p, c_size_t, _p, c_size_t, _p]),
+    "pprtRelightArray": (_err, [_p, _P(c_float), c_size_t, _P(c_float), c_size_t]),
     "pprtSaveRadiancePLY": (_err, [_p, _P(c_float), c_size_t, c_char_p]),
 }
 
