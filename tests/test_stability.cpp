@@ -193,10 +193,10 @@ Difference relativeDifference(const std::vector<float>& a, const std::vector<flo
 }  // namespace
 
 TEST_CASE("stability: the scene scaled by 1e-4 and 1e4 and translated by 1e5 gives the same result", "[stability]") {
-  // Tolerances: the BVH is centred in double and the ray offset is 1e-5 of the diagonal, so only
-  // rounding differs: a translation by 1e5 changes the ray origins in their last float bits (the
-  // 1-ring centroid is summed in double at 1e5), scaling by a non-power of two rounds every
-  // coordinate (relative 6e-8). Either can flip a grazing ray: per vertex at most about one cell's
+  // The BVH, the ray origins and their 1-ring inset are computed relative to the bounding box's
+  // centre, so a translation the coordinates carry exactly gives the same bits (before the inset was
+  // centred too, 19 of 849 values differed). Scaling by a non-power of two rounds every coordinate
+  // (relative 6e-8). Either can flip a grazing ray: per vertex at most about one cell's
   // weight (F/pi of a level-3 cell <= 1/100 of the radiance, 1e-2), RMS over vertices 1e-3.
   const Mesh base = gridScene();
   EnvironmentMap sky = defaultSky();
@@ -219,7 +219,12 @@ TEST_CASE("stability: the scene scaled by 1e-4 and 1e4 and translated by 1e5 giv
   REQUIRE(allFinite(a));
   SECTION("translated by 1e5") {
     Mesh moved = pprt_test::translate(base, 1e5, 1e5, -1e5);
-    Difference d = relativeDifference(run(moved), a);
+    const std::vector<float> m = run(moved);
+    size_t differ = 0;
+    for (size_t i = 0; i < a.size(); ++i) differ += m[i] != a[i];
+    INFO("bake: " << differ << " of " << a.size() << " values differ after the translation");
+    CHECK(differ == 0);  // every coordinate is exact at 1e5, and the BVH and ray origins are centred
+    Difference d = relativeDifference(m, a);
     Difference dr = relativeDifference(runRef(moved), refA);
     INFO("bake: max relative " << d.maxRel << ", rms " << d.rmsRel << "; reference: max " << dr.maxRel << ", rms "
                                << dr.rmsRel);

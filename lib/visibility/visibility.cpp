@@ -33,21 +33,23 @@ SceneBvh::SceneBvh(RTCDevice device, const SceneData& scene, RTCBuildQuality qua
     for (int k = 0; k < 3; ++k) vertices_[3 * i + k] = float(double(scene.positions[3 * i + k]) - centre_[k]);
 
   // Inset toward the 1-ring: the tangential part of (mean of incident triangle centroids - p),
-  // scaled to the offset; then lifted by the offset along the normal.
+  // scaled to the offset; then lifted by the offset along the normal. Summed relative to the centre,
+  // so a translated scene (by an amount its coordinates carry exactly) gets the same origins.
   origins_.assign(3 * nv, 0.0);
   std::vector<double> ring(4 * nv, 0.0);  // centroid sum (3) and count
+  auto rel = [&](uint32_t v, int k) { return double(scene.positions[3 * size_t(v) + size_t(k)]) - centre_[k]; };
   for (size_t t = 0; t < scene.triangleCount(); ++t) {
     const uint32_t* f = &scene.triangles[3 * t];
     for (int k = 0; k < 3; ++k) {
-      double c = (double(scene.positions[3 * f[0] + k]) + scene.positions[3 * f[1] + k] + scene.positions[3 * f[2] + k]) / 3.0;
-      for (int i = 0; i < 3; ++i) ring[4 * f[i] + k] += c;
+      double c = (rel(f[0], k) + rel(f[1], k) + rel(f[2], k)) / 3.0;
+      for (int i = 0; i < 3; ++i) ring[4 * f[i] + size_t(k)] += c;
     }
     for (int i = 0; i < 3; ++i) ring[4 * f[i] + 3] += 1.0;
   }
   for (size_t v = 0; v < nv; ++v) {
-    Vec3 p(scene.positions[3 * v], scene.positions[3 * v + 1], scene.positions[3 * v + 2]);
+    const Vec3 p(rel(uint32_t(v), 0), rel(uint32_t(v), 1), rel(uint32_t(v), 2));
     Vec3 n(scene.normals[3 * v], scene.normals[3 * v + 1], scene.normals[3 * v + 2]);
-    Vec3 o = p - centre_ + n * offset_;
+    Vec3 o = p + n * offset_;
     if (ring[4 * v + 3] > 0) {
       Vec3 d = Vec3(ring[4 * v], ring[4 * v + 1], ring[4 * v + 2]) / ring[4 * v + 3] - p;
       d = d - n * dot(d, n);
