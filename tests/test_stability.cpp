@@ -194,9 +194,9 @@ Difference relativeDifference(const std::vector<float>& a, const std::vector<flo
 
 TEST_CASE("stability: the scene scaled by 1e-4 and 1e4 and translated by 1e5 gives the same result", "[stability]") {
   // The BVH, the ray origins and their 1-ring inset are computed relative to the bounding box's
-  // centre, so a translation the coordinates carry exactly gives the same bits (before the inset was
-  // centred too, 19 of 849 values differed). Scaling by a non-power of two rounds every coordinate
-  // (relative 6e-8). Either can flip a grazing ray: per vertex at most about one cell's
+  // centre, so a translation the coordinates carry exactly gives the same bits (19 of 849 values
+  // differed while the inset was summed at 1e5). Scaling by a non-power of two rounds every
+  // coordinate (relative 6e-8), which can flip a grazing ray: per vertex at most about one cell's
   // weight (F/pi of a level-3 cell <= 1/100 of the radiance, 1e-2), RMS over vertices 1e-3.
   const Mesh base = gridScene();
   EnvironmentMap sky = defaultSky();
