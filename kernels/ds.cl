@@ -42,7 +42,7 @@ __kernel void pprt_ds(__global float* transport, uint cells, uint vertices, uint
 // Lambert's term of the polygon edge a -> b for 16 lanes, as in pprt_clipped_cosine: theta/|c|
 // times c . N with c = a x (b - a), theta = atan2(|c|, a . b).
 static inline float16 pprt_edge_term16(float16 ax, float16 ay, float16 az, float16 bx, float16 by, float16 bz,
-                                       float nx, float ny, float nz) {
+                                       float16 nx, float16 ny, float16 nz) {
   float16 ex = bx - ax, ey = by - ay, ez = bz - az;
   float16 cx = ay * ez - az * ey;
   float16 cy = az * ex - ax * ez;
@@ -52,32 +52,37 @@ static inline float16 pprt_edge_term16(float16 ax, float16 ay, float16 az, float
   return f * (cx * nx + cy * ny + cz * nz);
 }
 
-// The cells straddling a vertex's horizon (a CSR list per vertex): the exact clipped polygon.
-// One work-item per vertex, 16 of its cells at a time in explicit float16: pprt_clipped_cosine's
-// Sutherland-Hodgman clip and Lambert sum, branch-free. The clipped polygon's candidate vertices
-// come in a fixed order (corner 0, the crossing on edge 0-1, corner 1, ...), so each lane keeps
-// the last vertex it emitted and adds the edge to the next one: the same edges, summed in the
-// same order, as the scalar loop (which PoCL left scalar, atan2 calls and all).
+// The cells straddling the vertices' horizons (a CSR list per vertex, flattened): the exact clipped
+// polygon. One work-item per 16 consecutive (vertex, cell) entries of the flat list, whatever
+// their vertices (a vertex has ~4 straddling cells at level 0, ~70 at level 4: lanes stay full), in
+// explicit float16: pprt_clipped_cosine's Sutherland-Hodgman clip and Lambert sum, branch-free.
+// The clipped polygon's candidate vertices come in a fixed order (corner 0, the crossing on edge
+// 0-1, corner 1, ...), so each lane keeps the last vertex it emitted and adds the edge to the next
+// one: the same edges, summed in the same order, as the scalar loop (which PoCL left scalar, atan2
+// calls and all). Each lane's arithmetic is its own, so a cell's value does not depend on which
+// entries share its work-item.
 __kernel void pprt_ds_horizon(__global float* transport, uint cells, uint vertices, uint channels,
                               __global const float* normals, __global const float* albedo,
                               __global const float* corners, __global const uint* occluded, uint wordsPerRow,
-                              __global const uint* straddleStart, __global const uint* straddleCells) {
-  uint v = get_global_id(0);
-  if (v >= vertices) return;
-  float nx = normals[3 * v], ny = normals[3 * v + 1], nz = normals[3 * v + 2];
-  uint begin = straddleStart[v], end = straddleStart[v + 1];
-  for (uint e0 = begin; e0 < end; e0 += 16) {
-    uint n = min(16u, end - e0);
-    // Gather the lanes' corners (lanes past n repeat the last cell; their results are dropped).
-    float c[12][16];
-    uint cell[16];
+                              uint entries, __global const uint* straddleVertex, __global const uint* straddleCells) {
+  uint e0 = 16 * get_global_id(0);
+  if (e0 >= entries) return;
+  {
+    uint n = min(16u, entries - e0);
+    // Gather the lanes' corners and normals (lanes past n repeat the last entry; their results are dropped).
+    float c[12][16], nl[3][16];
+    uint cell[16], vert[16];
     int blockedLane[16];
     for (uint k = 0; k < 16; ++k) {
-      uint j = straddleCells[e0 + min(k, n - 1)];
+      uint e = e0 + min(k, n - 1);
+      uint j = straddleCells[e], v = straddleVertex[e];
       cell[k] = j;
+      vert[k] = v;
       blockedLane[k] = -(int)((occluded[(ulong)v * wordsPerRow + (j >> 5)] >> (j & 31)) & 1u);
       for (uint q = 0; q < 12; ++q) c[q][k] = corners[12 * j + q];
+      for (uint q = 0; q < 3; ++q) nl[q][k] = normals[3 * v + q];
     }
+    float16 nx = vload16(0, nl[0]), ny = vload16(0, nl[1]), nz = vload16(0, nl[2]);
     float16 px[4], py[4], pz[4], d[4];
     for (uint q = 0; q < 4; ++q) {
       px[q] = vload16(0, c[3 * q]);
@@ -124,10 +129,8 @@ __kernel void pprt_ds_horizon(__global float* transport, uint cells, uint vertic
     float16 value = select(zero, (float16)(0.5f) * fabs(sum) * (float)M_1_PI, valid);
     float out[16];
     vstore16(value, 0, out);
-    for (uint ch = 0; ch < channels; ++ch) {
-      __global float* row = transport + ((ulong)ch * vertices + v) * cells;
-      float a = albedo[3 * v + ch];
-      for (uint k = 0; k < n; ++k) row[cell[k]] = a * out[k];
-    }
+    for (uint ch = 0; ch < channels; ++ch)
+      for (uint k = 0; k < n; ++k)
+        transport[((ulong)ch * vertices + vert[k]) * cells + cell[k]] = albedo[3 * vert[k] + ch] * out[k];
   }
 }

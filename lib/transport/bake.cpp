@@ -239,7 +239,7 @@ std::shared_ptr<Transport> shadeDirect(const std::shared_ptr<ClDevice>& dev, con
   cl_context ctx = dev->context();
 
   Timer ds;
-  ClBuffer bNormals, bAlbedo, bCorners, bVector, bMask, bStraddleStart, bStraddleCells;
+  ClBuffer bNormals, bAlbedo, bCorners, bVector, bMask, bStraddleCells;
   cl_mem normals = inputBuffer(ctx, scene.normals, bNormals);
   cl_mem albedo = inputBuffer(ctx, scene.albedo, bAlbedo);
   cl_mem corners = inputBuffer(ctx, cl.cornersF, bCorners);
@@ -250,7 +250,6 @@ std::shared_ptr<Transport> shadeDirect(const std::shared_ptr<ClDevice>& dev, con
     for (uint32_t k = 0; k < 3; ++k) planarW[size_t(k) * cellsPadded + j] = cl.vectorIrradianceF[3 * size_t(j) + k];
   cl_mem vectorIrradiance = inputBuffer(ctx, planarW, bVector);
   cl_mem mask = inputBuffer(ctx, vis.occludedMask, bMask);
-  cl_mem straddleStart = inputBuffer(ctx, vis.straddleStart, bStraddleStart);
   cl_mem straddleCells = inputBuffer(ctx, vis.straddleCells, bStraddleCells);
   cl_kernel kds = dev->kernel("pprt_ds");
   setArgs(kds, 0, t->buffer, cells, nv, channels, normals, albedo, vectorIrradiance, cellsPadded, mask, vis.wordsPerRow);
@@ -260,11 +259,18 @@ std::shared_ptr<Transport> shadeDirect(const std::shared_ptr<ClDevice>& dev, con
   size_t local[2] = {1, kDsGroup};
   if (nv > 0) checkCL(clEnqueueNDRangeKernel(q, kds, 2, nullptr, global, local, 0, nullptr, nullptr), "pprt_ds");
   // The in-order queue runs this after pprt_ds, so its exact values overwrite the dot products.
+  // Over the flat list of straddling (vertex, cell) entries, 16 per work-item.
   cl_kernel kh = dev->kernel("pprt_ds_horizon");
-  setArgs(kh, 0, t->buffer, cells, nv, channels, normals, albedo, corners, mask, vis.wordsPerRow, straddleStart,
-          straddleCells);
-  size_t gh = roundUp(std::max<uint32_t>(nv, 1), kRowGroup), lh = kRowGroup;
-  if (nv > 0) checkCL(clEnqueueNDRangeKernel(q, kh, 1, nullptr, &gh, &lh, 0, nullptr, nullptr), "pprt_ds_horizon");
+  const uint32_t entries = uint32_t(vis.straddleCells.size());
+  std::vector<uint32_t> entryVertex(entries);
+  for (uint32_t v = 0; v < nv; ++v)
+    for (uint32_t e = vis.straddleStart[v]; e < vis.straddleStart[v + 1]; ++e) entryVertex[e] = v;
+  ClBuffer bEntryVertex;
+  cl_mem straddleVertex = inputBuffer(ctx, entryVertex, bEntryVertex);
+  setArgs(kh, 0, t->buffer, cells, nv, channels, normals, albedo, corners, mask, vis.wordsPerRow, entries,
+          straddleVertex, straddleCells);
+  size_t gh = roundUp(std::max<uint32_t>((entries + 15) / 16, 1), kRowGroup), lh = kRowGroup;
+  if (entries > 0) checkCL(clEnqueueNDRangeKernel(q, kh, 1, nullptr, &gh, &lh, 0, nullptr, nullptr), "pprt_ds_horizon");
   checkCL(clFinish(q), "clFinish (DS)");
   rep.dsMs = ds.ms();
   return t;
