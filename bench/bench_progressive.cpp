@@ -49,6 +49,17 @@ int main(int argc, char** argv) {
               mesh.c_str(), bounces);
   std::printf("%-5s %-8s %6s %6s %10s %10s %12s %14s\n", "cache", "overlap", "level", "cells", "new rays", "reused",
               "published ms", "paper V2 ms");
+  // Warm rows: PoCL's kernel cache and pprt's program binary cache filled, by a device made in a
+  // child of its own (OpenCL must not be initialised in this process, which forks the runs).
+  if (pid_t warm = fork(); warm == 0) {
+    ClDevice dev(std::map<std::string, std::string>{}, nullptr);
+    dev.waitForProgram();
+    dev.kernel("pprt_ds");
+    _exit(0);
+  } else if (warm > 0) {
+    int status = 0;
+    waitpid(warm, &status, 0);
+  }
   for (const Config& c : configs) {
     if (!only.empty() && only != std::string(c.cache) + (c.overlap ? "-on" : "-off")) continue;
     int fds[2];
@@ -57,8 +68,10 @@ int main(int argc, char** argv) {
     if (pid == 0) {
       close(fds[0]);
       if (std::string(c.cache) == "cold") {
+        // Both caches empty: PoCL's kernel cache and pprt's program binaries.
         std::system(("rm -rf " + cold + " && mkdir -p " + cold).c_str());
         setenv("POCL_CACHE_DIR", cold.c_str(), 1);
+        setenv("PPRT_CACHE_DIR", (cold + "/pprt").c_str(), 1);
       }
       const bool again = std::string(c.cache) == "again";
       auto scene = std::make_shared<SceneData>(loadScene(mesh));

@@ -5,6 +5,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstring>
+#include <filesystem>
 #include <fstream>
 #include <limits>
 #include <string>
@@ -216,4 +217,75 @@ TEST_CASE("a missing or malformed mesh file gives a clear error", "[api]") {
   static const float pos[] = {0, 0, 0, 1, 0, 0, 0, 1, 0};
   static const uint32_t outOfRange[] = {0, 1, 3};
   CHECK(pprtNewSceneFromArrays(f.dev, pos, 3, outOfRange, 1, nullptr, &s) == PPRT_ERROR_INVALID_ARGUMENT);
+}
+
+TEST_CASE("the OpenCL program binary cache: built from source once, then loaded; bad files rebuilt", "[api][cache]") {
+  namespace fs = std::filesystem;
+  const std::string dir = pprt_test::tempDir() + "/program-cache";
+  const std::string config = "cache=" + dir;
+  auto origin = [](PPRTDevice d) {
+    const char* v = nullptr;
+    REQUIRE(pprtGetDeviceString(d, "program", &v) == PPRT_ERROR_NONE);
+    return std::string(v);
+  };
+  // A level-1 bake's transport on a device, to compare programs by their results.
+  auto bakeOn = [](PPRTDevice d) {
+    PPRTScene s = octahedron(d);
+    PPRTBake b = nullptr;
+    REQUIRE(pprtNewBake(s, &b) == PPRT_ERROR_NONE);
+    REQUIRE(pprtSetBakeInt(b, "level", 1) == PPRT_ERROR_NONE);
+    REQUIRE(pprtCommitBake(b) == PPRT_ERROR_NONE);
+    PPRTTransport t = nullptr;
+    REQUIRE(pprtExecuteBake(b, &t) == PPRT_ERROR_NONE);
+    std::vector<float> v(6 * 24);
+    REQUIRE(pprtReadTransport(t, v.data(), v.size()) == PPRT_ERROR_NONE);
+    pprtReleaseTransport(t);
+    pprtReleaseBake(b);
+    pprtReleaseScene(s);
+    return v;
+  };
+  auto files = [&] {
+    std::vector<std::string> out;
+    if (fs::exists(dir))
+      for (auto& e : fs::directory_iterator(dir)) out.push_back(e.path().string());
+    return out;
+  };
+  auto run = [&](const std::string& cfg, std::string* from) {
+    PPRTDevice d = nullptr;
+    REQUIRE(pprtNewDevice(cfg.c_str(), &d) == PPRT_ERROR_NONE);
+    *from = origin(d);
+    std::vector<float> v = bakeOn(d);
+    REQUIRE(pprtReleaseDevice(d) == PPRT_ERROR_NONE);  // waits for the binary to be written
+    return v;
+  };
+  std::string from;
+  const std::vector<float> first = run(config, &from);
+  CHECK(from == "source");
+  const std::vector<std::string> cached = files();
+  REQUIRE(cached.size() == 1);  // program-<key>.bin, no temporary left
+  CHECK(cached[0].find("program-") != std::string::npos);
+  CHECK(run(config, &from) == first);
+  CHECK(from == "binary cache");
+  SECTION("a corrupt binary is ignored and rewritten") {
+    {
+      std::fstream f(cached[0], std::ios::in | std::ios::out | std::ios::binary);
+      f.seekp(std::streamoff(fs::file_size(cached[0]) / 2));
+      f.put('\x5a');
+    }
+    CHECK(run(config, &from) == first);
+    CHECK(from == "source");
+    CHECK(run(config, &from) == first);
+    CHECK(from == "binary cache");
+  }
+  SECTION("a truncated binary is ignored") {
+    fs::resize_file(cached[0], 20);
+    CHECK(run(config, &from) == first);
+    CHECK(from == "source");
+  }
+  SECTION("cache=off neither reads nor writes") {
+    fs::remove_all(dir);
+    CHECK(run("cache=off", &from) == first);
+    CHECK(from == "source");
+    CHECK(files().empty());
+  }
 }

@@ -76,14 +76,18 @@ PPRT_API PPRTError pprtSetDeviceErrorCallback(PPRTDevice device, PPRTErrorCallba
 
 /* config: NULL or "key=value,..." with keys device (an index or a substring of the OpenCL device
  * name; default: $PPRT_DEVICE, else the first PoCL CPU device), threads (Embree ray threads;
- * 0 = all cores), verbose (0/1). */
+ * 0 = all cores), verbose (0/1), cache (folder of built OpenCL program binaries, "off" for none;
+ * default $PPRT_CACHE_DIR, else $XDG_CACHE_HOME/pprt, else ~/.cache/pprt). The program is built in
+ * the background from creation on: from the cached binary in ~3 ms, else from source (~40 ms with a
+ * warm PoCL cache, ~1 s cold), after which its binary is cached. */
 PPRT_API PPRTError pprtNewDevice(const char* config, PPRTDevice* device);
 /* Shares a caller's queue (retained), e.g. pyopencl's queue.int_ptr. */
 PPRT_API PPRTError pprtNewDeviceFromCLQueue(struct _cl_command_queue* queue, const char* config,
                                             PPRTDevice* device);
 PPRT_API PPRTError pprtRetainDevice(PPRTDevice device);
 PPRT_API PPRTError pprtReleaseDevice(PPRTDevice device);
-/* name: "name" (OpenCL device name), "platform", "version". */
+/* name: "name" (OpenCL device name), "platform", "version", "program" (waits for the build:
+ * "binary cache" or "source"). */
 PPRT_API PPRTError pprtGetDeviceString(PPRTDevice device, const char* name, const char** value);
 /* The device's queue, not retained: valid while the device lives. */
 PPRT_API PPRTError pprtGetDeviceCLQueue(PPRTDevice device, struct _cl_command_queue** queue);

@@ -36,7 +36,7 @@ std::map<std::string, std::string> parseConfig(const char* config) {
   if (!config) return out;
   std::stringstream ss(config);
   std::string item;
-  static const char* known[] = {"device", "threads", "verbose"};
+  static const char* known[] = {"device", "threads", "verbose", "cache"};
   while (std::getline(ss, item, ',')) {
     if (item.empty()) continue;
     size_t eq = item.find('=');
@@ -206,7 +206,10 @@ PPRTError pprtGetDeviceString(PPRTDevice device, const char* name, const char** 
   if (n == "name") *value = device->device->name().c_str();
   else if (n == "platform") *value = device->device->platformName().c_str();
   else if (n == "version") *value = device->device->version().c_str();
-  else fail(PPRT_ERROR_INVALID_ARGUMENT, "unknown device string '" + n + "' (known: name, platform, version)");
+  else if (n == "program") {
+    device->programOrigin = device->device->programOrigin();
+    *value = device->programOrigin.c_str();
+  } else fail(PPRT_ERROR_INVALID_ARGUMENT, "unknown device string '" + n + "' (known: name, platform, version, program)");
   PPRT_CATCH
 }
 

@@ -19,6 +19,7 @@ struct PPRTDeviceImpl : PPRTRefCounted {
   std::shared_ptr<pprt::ClDevice> device;
   PPRTErrorCallback errorCallback = nullptr;
   void* errorUser = nullptr;
+  std::string programOrigin;  // pprtGetDeviceString("program")'s storage
 };
 
 struct PPRTSceneImpl : PPRTRefCounted {

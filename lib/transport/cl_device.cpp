@@ -1,11 +1,18 @@
 #include "transport/cl_device.h"
 
+#include <zlib.h>
+
 #include <cstdlib>
+#include <cstring>
+#include <filesystem>
 #include <fstream>
 #include <sstream>
 #include <vector>
 
+
 #include "core/sysinfo.h"
+#include "io/pprt_file.h"
+#include "pprt/pprt_version.h"
 
 namespace pprt {
 
@@ -107,6 +114,14 @@ ClDevice::ClDevice(const std::map<std::string, std::string>& config, cl_command_
     return it == config.end() ? def : it->second;
   };
   verbose_ = get("verbose", "0") != "0";
+  {
+    const char* env = std::getenv("PPRT_CACHE_DIR");
+    const char* xdg = std::getenv("XDG_CACHE_HOME");
+    const char* home = std::getenv("HOME");
+    std::string def = env ? env : xdg && *xdg ? std::string(xdg) + "/pprt" : home && *home ? std::string(home) + "/.cache/pprt" : "";
+    cacheDir_ = get("cache", def);
+    if (cacheDir_ == "off") cacheDir_.clear();
+  }
   threads_ = std::atoi(get("threads", "0").c_str());
   if (threads_ <= 0) threads_ = hardwareThreads();
 
@@ -173,6 +188,8 @@ ClDevice::ClDevice(const std::map<std::string, std::string>& config, cl_command_
 ClDevice::~ClDevice() {
   if (programBuild_.valid()) programBuild_.wait();
   if (queue_) clFinish(queue_);
+  // A slow source build's binary (see buildProgram), fetched with the device idle.
+  if (program_ && !pendingCachePath_.empty()) saveProgramBinary(program_, pendingCachePath_, pendingCacheKey_);
   for (auto& k : kernels_) clReleaseKernel(k.second);
   if (program_) clReleaseProgram(program_);
   if (queue_) clReleaseCommandQueue(queue_);
@@ -188,6 +205,104 @@ static std::string readFile(const std::string& path) {
   return ss.str();
 }
 
+namespace {
+
+// FNV-1a, 64 bits: two of them with different seeds name a program binary.
+uint64_t fnv1a(const std::string& s, uint64_t h) {
+  for (unsigned char c : s) {
+    h ^= c;
+    h *= 1099511628211ull;
+  }
+  return h;
+}
+
+std::string hex64(uint64_t v) {
+  char b[17];
+  std::snprintf(b, sizeof b, "%016llx", (unsigned long long)v);
+  return b;
+}
+
+std::string deviceInfo(cl_device_id d, cl_device_info what) {
+  size_t n = 0;
+  if (clGetDeviceInfo(d, what, 0, nullptr, &n) != CL_SUCCESS || n == 0) return "";
+  std::string s(n, '\0');
+  clGetDeviceInfo(d, what, n, &s[0], nullptr);
+  while (!s.empty() && s.back() == '\0') s.pop_back();
+  return s;
+}
+
+constexpr char kBinaryMagic[8] = {'P', 'P', 'R', 'T', 'C', 'L', 'B', '1'};
+
+}  // namespace
+
+// A cached binary: magic, key length and key (everything the binary depends on, in clear), binary
+// size, the binary, its CRC-32. Anything that does not match exactly is ignored (and rebuilt).
+cl_program ClDevice::loadCachedProgram(const std::string& path, const std::string& key) {
+  std::ifstream f(path, std::ios::binary);
+  if (!f) return nullptr;
+  std::string data((std::istreambuf_iterator<char>(f)), std::istreambuf_iterator<char>());
+  size_t at = 0;
+  auto take = [&](void* dst, size_t n) {
+    if (data.size() - at < n) return false;
+    std::memcpy(dst, data.data() + at, n);
+    at += n;
+    return true;
+  };
+  char magic[8];
+  uint64_t keyBytes = 0, binaryBytes = 0;
+  if (!take(magic, 8) || std::memcmp(magic, kBinaryMagic, 8) != 0 || !take(&keyBytes, 8) || keyBytes != key.size() ||
+      data.compare(at, key.size(), key) != 0)
+    return nullptr;
+  at += key.size();
+  if (!take(&binaryBytes, 8) || binaryBytes == 0 || data.size() - at != binaryBytes + 4) return nullptr;
+  const unsigned char* binary = reinterpret_cast<const unsigned char*>(data.data() + at);
+  uint32_t crc = 0;
+  std::memcpy(&crc, data.data() + at + binaryBytes, 4);
+  if (crc32(0L, binary, uInt(binaryBytes)) != crc) return nullptr;
+  cl_int s = CL_SUCCESS, binaryStatus = CL_SUCCESS;
+  const size_t size = size_t(binaryBytes);
+  cl_program prog = clCreateProgramWithBinary(context_, 1, &device_, &size, &binary, &binaryStatus, &s);
+  if (s != CL_SUCCESS || binaryStatus != CL_SUCCESS || !prog) {
+    if (prog) clReleaseProgram(prog);
+    return nullptr;
+  }
+  if (clBuildProgram(prog, 1, &device_, "-cl-std=CL1.2 -DPPRT_EMBEDDED=1", nullptr, nullptr) != CL_SUCCESS) {
+    clReleaseProgram(prog);
+    return nullptr;
+  }
+  return prog;
+}
+
+// Best effort: a cache that cannot be written (read-only home, full disk) only costs the next
+// process a build from source.
+void ClDevice::saveProgramBinary(cl_program prog, const std::string& path, const std::string& key) {
+  try {
+    size_t size = 0;
+    if (clGetProgramInfo(prog, CL_PROGRAM_BINARY_SIZES, sizeof size, &size, nullptr) != CL_SUCCESS || size == 0) return;
+    std::vector<unsigned char> binary(size);
+    unsigned char* ptr = binary.data();
+    if (clGetProgramInfo(prog, CL_PROGRAM_BINARIES, sizeof ptr, &ptr, nullptr) != CL_SUCCESS) return;
+    std::error_code ec;
+    std::filesystem::create_directories(std::filesystem::path(path).parent_path(), ec);
+    if (ec) return;
+    writeAtomically(path, [&](const std::string& tmp) {
+      std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
+      const uint64_t keyBytes = key.size(), binaryBytes = size;
+      const uint32_t crc = uint32_t(crc32(0L, binary.data(), uInt(size)));
+      out.write(kBinaryMagic, 8);
+      out.write(reinterpret_cast<const char*>(&keyBytes), 8);
+      out.write(key.data(), std::streamsize(key.size()));
+      out.write(reinterpret_cast<const char*>(&binaryBytes), 8);
+      out.write(reinterpret_cast<const char*>(binary.data()), std::streamsize(size));
+      out.write(reinterpret_cast<const char*>(&crc), 4);
+      out.close();
+      if (!out) fail(PPRT_ERROR_IO, "cannot write " + tmp);
+    });
+    if (verbose_) std::fprintf(stderr, "pprt: OpenCL program binary cached in %s\n", path.c_str());
+  } catch (...) {
+  }
+}
+
 void ClDevice::buildProgram() {
   try {
     std::vector<std::string> sources;
@@ -201,37 +316,85 @@ void ClDevice::buildProgram() {
         sources.push_back(src);
       }
     }
-    std::vector<const char*> ptrs;
-    std::vector<size_t> lens;
-    for (auto& s : sources) {
-      ptrs.push_back(s.c_str());
-      lens.push_back(s.size());
-    }
-    cl_int s = CL_SUCCESS;
-    cl_program prog = clCreateProgramWithSource(context_, cl_uint(ptrs.size()), ptrs.data(), lens.data(), &s);
-    checkCL(s, "clCreateProgramWithSource");
     const char* options = "-cl-std=CL1.2 -DPPRT_EMBEDDED=1";
-    s = clBuildProgram(prog, 1, &device_, options, nullptr, nullptr);
-    if (s != CL_SUCCESS) {
-      size_t n = 0;
-      clGetProgramBuildInfo(prog, device_, CL_PROGRAM_BUILD_LOG, 0, nullptr, &n);
-      std::string log(n, '\0');
-      clGetProgramBuildInfo(prog, device_, CL_PROGRAM_BUILD_LOG, n, &log[0], nullptr);
-      clReleaseProgram(prog);
-      fail(PPRT_ERROR_KERNEL_BUILD, std::string("OpenCL program build failed (") + clErrorName(s) + "):\n" + log);
+    // The binary cache's key: everything a built program depends on.
+    std::string key = std::string("pprt ") + PPRT_VERSION_STRING + "\nplatform " + platformName_ + " " +
+                      platformInfoString(platform_, CL_PLATFORM_VERSION) + "\ndevice " + name_ + " " + version_ +
+                      " driver " + deviceInfo(device_, CL_DRIVER_VERSION) + "\noptions " + options + "\nsources";
+    uint64_t h1 = 14695981039346656037ull, h2 = 0x6c62272e07bb0142ull;
+    for (auto& src : sources) {
+      h1 = fnv1a(src, h1);
+      h2 = fnv1a(src, h2 ^ src.size());
     }
-    std::lock_guard<std::mutex> g(programLock_);
-    program_ = prog;
+    key += " " + hex64(h1) + hex64(h2);
+    const std::string cachePath = cacheDir_.empty() ? "" : cacheDir_ + "/program-" + hex64(fnv1a(key, h1)) + ".bin";
+    cl_program prog = cachePath.empty() ? nullptr : loadCachedProgram(cachePath, key);
+    const bool fromCache = prog != nullptr;
+    Timer sourceBuild;
+    if (!prog) {
+      std::vector<const char*> ptrs;
+      std::vector<size_t> lens;
+      for (auto& src : sources) {
+        ptrs.push_back(src.c_str());
+        lens.push_back(src.size());
+      }
+      cl_int s = CL_SUCCESS;
+      prog = clCreateProgramWithSource(context_, cl_uint(ptrs.size()), ptrs.data(), lens.data(), &s);
+      checkCL(s, "clCreateProgramWithSource");
+      s = clBuildProgram(prog, 1, &device_, options, nullptr, nullptr);
+      if (s != CL_SUCCESS) {
+        size_t n = 0;
+        clGetProgramBuildInfo(prog, device_, CL_PROGRAM_BUILD_LOG, 0, nullptr, &n);
+        std::string log(n, '\0');
+        clGetProgramBuildInfo(prog, device_, CL_PROGRAM_BUILD_LOG, n, &log[0], nullptr);
+        clReleaseProgram(prog);
+        fail(PPRT_ERROR_KERNEL_BUILD, std::string("OpenCL program build failed (") + clErrorName(s) + "):\n" + log);
+      }
+    }
+    if (verbose_) std::fprintf(stderr, "pprt: OpenCL program from %s\n", fromCache ? cachePath.c_str() : "source");
+    // A build from source: its binary for the next process (from a warm PoCL cache a build takes
+    // ~40 ms of a core, from the binary ~3 ms). After a quick build (PoCL's cache was warm) the
+    // binary is fetched now, in ~2 ms; after a slow one PoCL would compile every kernel to make the
+    // binary (~1.3 s), so that waits for the device's release, when it is idle.
+    bool deferSave = false;
+    if (!fromCache && !cachePath.empty()) {
+      if (sourceBuild.ms() < 250)
+        saveProgramBinary(prog, cachePath, key);
+      else
+        deferSave = true;
+    }
+    {
+      std::lock_guard<std::mutex> g(programLock_);
+      program_ = prog;
+      programOrigin_ = fromCache ? "binary cache" : "source";
+      programDone_ = true;
+    }
+    if (deferSave) {
+      std::lock_guard<std::mutex> g(programLock_);
+      pendingCachePath_ = cachePath;
+      pendingCacheKey_ = key;
+    }
+    programReady_.notify_all();
   } catch (const std::exception& e) {
-    std::lock_guard<std::mutex> g(programLock_);
-    buildError_ = e.what();
+    {
+      std::lock_guard<std::mutex> g(programLock_);
+      if (!programDone_) buildError_ = e.what();
+      programDone_ = true;
+    }
+    programReady_.notify_all();
   }
 }
 
 void ClDevice::waitForProgram() {
-  if (programBuild_.valid()) programBuild_.wait();
-  std::lock_guard<std::mutex> g(programLock_);
+  std::unique_lock<std::mutex> g(programLock_);
+  programReady_.wait(g, [this] { return programDone_; });
   if (!program_) fail(PPRT_ERROR_KERNEL_BUILD, buildError_.empty() ? "OpenCL program not built" : buildError_);
+}
+
+std::string ClDevice::programOrigin() {
+  waitForProgram();
+  std::lock_guard<std::mutex> g(programLock_);
+  return programOrigin_;
 }
 
 cl_kernel ClDevice::kernel(const std::string& name) {

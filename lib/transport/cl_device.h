@@ -3,6 +3,7 @@
 #include <CL/cl.h>
 #include <embree3/rtcore.h>
 
+#include <condition_variable>
 #include <functional>
 #include <future>
 #include <map>
@@ -19,7 +20,9 @@ const char* clErrorName(cl_int status);
 
 class ClDevice {
 public:
-  // config: parsed "key=value,..." (device, threads, verbose). queue: a caller's queue or null.
+  // config: parsed "key=value,..." (device, threads, verbose, cache). queue: a caller's queue or null.
+  // cache: the folder of built program binaries ("off": none); default $PPRT_CACHE_DIR, else
+  // $XDG_CACHE_HOME/pprt, else ~/.cache/pprt.
   ClDevice(const std::map<std::string, std::string>& config, cl_command_queue queue);
   ~ClDevice();
   ClDevice(const ClDevice&) = delete;
@@ -43,6 +46,8 @@ public:
   cl_kernel kernel(const std::string& name);
   // Waits for the program build; throws KERNEL_BUILD with the log on failure.
   void waitForProgram();
+  // Where the program came from, once built: "binary cache" or "source".
+  std::string programOrigin();
   std::mutex& lock() { return lock_; }
 
   // Embree errors land here; the API layer fetches and clears them.
@@ -50,6 +55,8 @@ public:
 
 private:
   void buildProgram();
+  cl_program loadCachedProgram(const std::string& path, const std::string& key);
+  void saveProgramBinary(cl_program program, const std::string& path, const std::string& key);
   cl_platform_id platform_ = nullptr;
   cl_device_id device_ = nullptr;
   cl_context context_ = nullptr;
@@ -63,8 +70,11 @@ private:
   std::mutex lock_;
   std::mutex programLock_;
   std::future<void> programBuild_;
+  std::condition_variable programReady_;
+  bool programDone_ = false;  // program_ or buildError_ is set
   cl_program program_ = nullptr;
-  std::string buildError_;
+  std::string buildError_, programOrigin_, cacheDir_;
+  std::string pendingCachePath_, pendingCacheKey_;  // a source build's binary, written on destruction
   std::map<std::string, cl_kernel> kernels_;
   std::mutex embreeErrorLock_;
   std::string embreeError_;
