@@ -183,7 +183,9 @@ int64_t estimateBakeBytes(const SceneData& scene, const BakeOptions& o, double o
 
   auto tracing = [](const Level& L) { return L.M + 1.15 * (L.I + L.A + L.S); };
   auto heldVisibility = [](const Level& L) { return L.I; };  // after its level: I only (M, S, A released)
-  auto shadingLast = [](const Level& L) { return L.T + L.A + std::max(L.M + L.S, L.C); };
+  // DS holds the mask and the straddle list, and the horizon kernel's vertex per straddle entry
+  // (as big as the list); IR then holds its chunk buffers.
+  auto shadingLast = [](const Level& L) { return L.T + L.A + std::max(L.M + 2 * L.S, L.C); };
   double peak = 0, tables = 0;
   if (!o.progressive || o.level == 0) {
     Level L = level(o.level);

@@ -9,7 +9,6 @@
 #include <sstream>
 #include <vector>
 
-
 #include "core/sysinfo.h"
 #include "io/pprt_file.h"
 #include "pprt/pprt_version.h"
@@ -222,15 +221,7 @@ std::string hex64(uint64_t v) {
   return b;
 }
 
-std::string deviceInfo(cl_device_id d, cl_device_info what) {
-  size_t n = 0;
-  if (clGetDeviceInfo(d, what, 0, nullptr, &n) != CL_SUCCESS || n == 0) return "";
-  std::string s(n, '\0');
-  clGetDeviceInfo(d, what, n, &s[0], nullptr);
-  while (!s.empty() && s.back() == '\0') s.pop_back();
-  return s;
-}
-
+constexpr char kBuildOptions[] = "-cl-std=CL1.2 -DPPRT_EMBEDDED=1";
 constexpr char kBinaryMagic[8] = {'P', 'P', 'R', 'T', 'C', 'L', 'B', '1'};
 
 }  // namespace
@@ -266,7 +257,7 @@ cl_program ClDevice::loadCachedProgram(const std::string& path, const std::strin
     if (prog) clReleaseProgram(prog);
     return nullptr;
   }
-  if (clBuildProgram(prog, 1, &device_, "-cl-std=CL1.2 -DPPRT_EMBEDDED=1", nullptr, nullptr) != CL_SUCCESS) {
+  if (clBuildProgram(prog, 1, &device_, kBuildOptions, nullptr, nullptr) != CL_SUCCESS) {
     clReleaseProgram(prog);
     return nullptr;
   }
@@ -316,11 +307,11 @@ void ClDevice::buildProgram() {
         sources.push_back(src);
       }
     }
-    const char* options = "-cl-std=CL1.2 -DPPRT_EMBEDDED=1";
+    const char* options = kBuildOptions;
     // The binary cache's key: everything a built program depends on.
     std::string key = std::string("pprt ") + PPRT_VERSION_STRING + "\nplatform " + platformName_ + " " +
                       platformInfoString(platform_, CL_PLATFORM_VERSION) + "\ndevice " + name_ + " " + version_ +
-                      " driver " + deviceInfo(device_, CL_DRIVER_VERSION) + "\noptions " + options + "\nsources";
+                      " driver " + deviceInfoString(device_, CL_DRIVER_VERSION) + "\noptions " + options + "\nsources";
     uint64_t h1 = 14695981039346656037ull, h2 = 0x6c62272e07bb0142ull;
     for (auto& src : sources) {
       h1 = fnv1a(src, h1);
