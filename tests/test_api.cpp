@@ -35,6 +35,15 @@ PPRTScene octahedron(PPRTDevice dev) {
   return s;
 }
 
+// A committed level-1 bake of the scene, executed: its transport (one new reference).
+PPRTTransport bakeLevel1(PPRTBake b) {
+  REQUIRE(pprtSetBakeInt(b, "level", 1) == PPRT_ERROR_NONE);
+  REQUIRE(pprtCommitBake(b) == PPRT_ERROR_NONE);
+  PPRTTransport t = nullptr;
+  REQUIRE(pprtExecuteBake(b, &t) == PPRT_ERROR_NONE);
+  return t;
+}
+
 }  // namespace
 
 TEST_CASE("null handles and bad arguments return errors with messages", "[api]") {
@@ -100,10 +109,7 @@ TEST_CASE("handles can be released in any order and results outlive their parent
   PPRTScene s = octahedron(dev);
   PPRTBake b = nullptr;
   REQUIRE(pprtNewBake(s, &b) == PPRT_ERROR_NONE);
-  REQUIRE(pprtSetBakeInt(b, "level", 1) == PPRT_ERROR_NONE);
-  REQUIRE(pprtCommitBake(b) == PPRT_ERROR_NONE);
-  PPRTTransport t = nullptr;
-  REQUIRE(pprtExecuteBake(b, &t) == PPRT_ERROR_NONE);
+  PPRTTransport t = bakeLevel1(b);
   PPRTEnvironment e = nullptr;
   REQUIRE(pprtNewEnvironment(dev, "constant:2,2,2", &e) == PPRT_ERROR_NONE);
   REQUIRE(pprtCommitEnvironment(e) == PPRT_ERROR_NONE);
@@ -233,10 +239,7 @@ TEST_CASE("the OpenCL program binary cache: built from source once, then loaded;
     PPRTScene s = octahedron(d);
     PPRTBake b = nullptr;
     REQUIRE(pprtNewBake(s, &b) == PPRT_ERROR_NONE);
-    REQUIRE(pprtSetBakeInt(b, "level", 1) == PPRT_ERROR_NONE);
-    REQUIRE(pprtCommitBake(b) == PPRT_ERROR_NONE);
-    PPRTTransport t = nullptr;
-    REQUIRE(pprtExecuteBake(b, &t) == PPRT_ERROR_NONE);
+    PPRTTransport t = bakeLevel1(b);
     std::vector<float> v(6 * 24);
     REQUIRE(pprtReadTransport(t, v.data(), v.size()) == PPRT_ERROR_NONE);
     pprtReleaseTransport(t);
