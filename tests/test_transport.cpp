@@ -253,6 +253,40 @@ TEST_CASE("the dense and the sorted merge of A's rows give the same operator", "
   CHECK(std::memcmp(dense.A.vals.data(), sorted.A.vals.data(), dense.A.vals.size() * sizeof(float)) == 0);
 }
 
+TEST_CASE("visibility is the same whichever Embree query each packet gets", "[transport]") {
+  // A packet predicted to be mostly blocked (from its parent rays, or from the vertex's previous
+  // packet) gets one closest-hit query instead of an occlusion query and a closest-hit query per
+  // blocked ray; Embree must answer every ray the same both ways.
+  SceneData s = sphereOnPlane(true);
+  SceneBvh bvh(testDevice()->embree(), s);
+  VisibilityOptions o;
+  o.level = 2;
+  o.threads = 2;
+  Visibility parent = computeVisibility(s, bvh, o);
+  o.level = 3;
+  o.closestHitPacketMin = 17;  // never
+  Visibility reference = computeVisibility(s, bvh, o);
+  CHECK(reference.hitPacketRays == 0);
+  REQUIRE(reference.occludedRays > 1000);
+  auto same = [&](const Visibility& v) {
+    CHECK(v.hitPacketRays > 0);
+    CHECK(v.hitPacketRays < v.raysTraced);
+    REQUIRE(v.entries.size() == reference.entries.size());
+    CHECK(v.rowStart == reference.rowStart);
+    CHECK(std::memcmp(v.entries.data(), reference.entries.data(), v.entries.size() * sizeof(OccludedEntry)) == 0);
+    CHECK(v.occludedMask == reference.occludedMask);
+    CHECK(v.A.cols == reference.A.cols);
+    CHECK(std::memcmp(v.A.vals.data(), reference.A.vals.data(), v.A.vals.size() * sizeof(float)) == 0);
+  };
+  for (int min : {4, 1}) {
+    o.closestHitPacketMin = min;
+    o.previous = nullptr;  // predicted from the previous packet
+    same(computeVisibility(s, bvh, o));
+    o.previous = &parent;  // predicted from the parent rays
+    same(computeVisibility(s, bvh, o));
+  }
+}
+
 TEST_CASE("skips: horizon cells are not traced, grey is one channel, unoccluded rows get no IR", "[transport][skip]") {
   SceneData s = sphereOnPlane(false);
   BakeOptions o;

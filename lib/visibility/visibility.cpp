@@ -192,6 +192,7 @@ Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const 
       for (int c = 0; c < 3; ++c) triRecords[t].normal[3 * k + c] = nrm[3 * size_t(v) + size_t(c)];
     }
   const bool keepEntries = options.keepEntries;
+  const int hitPacketMin = options.closestHitPacketMin;
 
   auto workBody = [&]() {
     RTCIntersectContext ctx;
@@ -202,6 +203,7 @@ Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const 
       uint32_t cell;
       uint8_t vertex;  // < kBlockVertices
       Horizon side;
+      uint8_t parentBlocked;  // the parent cell's ray (previous level) was blocked: this one likely is
     };
     static_assert(kBlockVertices <= 256, "PendingRay::vertex is one byte");
     struct BlockHit {
@@ -265,14 +267,18 @@ Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const 
             continue;
           }
           for (uint32_t j = run.begin; j < run.end; ++j) {
+            bool parentBlocked = false;
+            if (prev) {
+              const uint32_t parent = j / 4;  // non-decreasing along the runs
+              while (pe < pend && pe->cell < parent) ++pe;
+              parentBlocked = pe < pend && pe->cell == parent;
+            }
             if (prev && !cl.isNewSample(j)) {
               // The same sample, moved the same way: the parent cell's ray is this cell's ray.
-              const uint32_t parent = j / 4;
-              while (pe < pend && pe->cell < parent) ++pe;
-              if (pe < pend && pe->cell == parent) reusedHits.push_back({local, {j, pe->prim, pe->u, pe->v, run.side}});
+              if (parentBlocked) reusedHits.push_back({local, {j, pe->prim, pe->u, pe->v, run.side}});
               ++blk.raysReused;
             } else {
-              pending.push_back({j, uint8_t(local), run.side});
+              pending.push_back({j, uint8_t(local), run.side, uint8_t(parentBlocked)});
             }
           }
         }
@@ -280,11 +286,21 @@ Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const 
       }
       // 2. Trace the block's rays in 16-ray occlusion packets (mostly one origin, neighbouring
       // directions; at coarse levels a packet spans several vertices, so it is still full), then a
-      // closest-hit query only for the blocked rays, the only ones whose hit point matters.
+      // closest-hit query only for the blocked rays, the only ones whose hit point matters. A packet
+      // whose parent rays were mostly blocked (a progressive level) is likely mostly blocked too: it
+      // gets one 16-ray closest-hit query instead, ~20% less Embree time at level 4. Embree gives
+      // each ray the same answer either way (checked bit for bit on the bunny and the dragon: a ray
+      // is blocked exactly when it has a closest hit, whatever the packet and whether single or
+      // packet query), so the result does not depend on the prediction.
       blk.raysTraced += int64_t(pending.size());
+      int lastBlocked = 0;  // blocked rays of the previous packet, if it started at the same vertex
+      uint32_t lastVertex = ~0u;
       for (size_t i = 0; i < pending.size(); i += 16) {
         alignas(64) int valid[16];
-        alignas(64) RTCRay16 packet;
+        alignas(64) RTCRayHit16 hitPacket;
+        RTCRay16& packet = hitPacket.ray;
+        int predictedBlocked = prev || pending[i].vertex != lastVertex ? 0 : lastBlocked;
+        lastVertex = pending[i].vertex;
         struct {
           double x, y, z;
         } dirs[16];  // left uninitialised: filled below (a Vec3 array would be zeroed per packet)
@@ -313,11 +329,33 @@ Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const 
           packet.flags[l] = 0;
           packet.time[l] = 0.0f;
           packet.id[l] = 0;
+          predictedBlocked += on ? pr.parentBlocked : 0;
         }
         rtcInitIntersectContext(&ctx);
+        lastBlocked = 0;
+        if (predictedBlocked >= hitPacketMin) {
+          for (int l = 0; l < 16; ++l) {
+            hitPacket.hit.geomID[l] = RTC_INVALID_GEOMETRY_ID;
+            hitPacket.hit.instID[0][l] = RTC_INVALID_GEOMETRY_ID;
+          }
+          rtcIntersect16(valid, bvh.handle(), &ctx, &hitPacket);
+          blk.hitPacketRays += std::count(valid, valid + 16, -1);
+          for (int l = 0; l < 16; ++l) {
+            if (!valid[l] || hitPacket.hit.geomID[l] == RTC_INVALID_GEOMETRY_ID) continue;
+            ++lastBlocked;
+            const PendingRay& pr = pending[i + size_t(l)];
+            tracedHits.push_back({{pr.vertex, {pr.cell, hitPacket.hit.primID[l], hitPacket.hit.u[l], hitPacket.hit.v[l], pr.side}},
+                                  dirs[l].x,
+                                  dirs[l].y,
+                                  dirs[l].z,
+                                  {0, 0, 0}});
+          }
+          continue;
+        }
         rtcOccluded16(valid, bvh.handle(), &ctx, &packet);
         for (int l = 0; l < 16; ++l) {
           if (!valid[l] || packet.tfar[l] >= 0.0f) continue;  // tfar = -inf marks a blocked ray
+          ++lastBlocked;
           RTCRayHit rh;
           rh.ray.org_x = packet.org_x[l];
           rh.ray.org_y = packet.org_y[l];
@@ -552,6 +590,7 @@ void joinBlocks(Visibility& vis, size_t nv, size_t count, const std::function<Vi
     vis.cellsBelowHorizon += b.cellsBelowHorizon;
     vis.occludedRays += b.occludedRays;
     vis.backFaceHits += b.backFaceHits;
+    vis.hitPacketRays += b.hitPacketRays;
     freed += b.entries.size() * sizeof(OccludedEntry) + b.A.nnz() * 8 + b.straddleCells.size() * 4 + b.mask.size() * 4;
     b = VisibilityBlock();
     // malloc keeps small freed blocks for reuse; hand them back every 16 MiB joined.
@@ -625,6 +664,7 @@ Visibility mergeVisibility(std::vector<Visibility>& parts) {
     out.cellsBelowHorizon += p.cellsBelowHorizon;
     out.occludedRays += p.occludedRays;
     out.backFaceHits += p.backFaceHits;
+    out.hitPacketRays += p.hitPacketRays;
     out.traceMs = std::max(out.traceMs, p.traceMs);
   }
   for (size_t i = 0; i < nv; ++i)

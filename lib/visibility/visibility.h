@@ -80,6 +80,12 @@ struct VisibilityOptions {
   // false: I's entries are counted (rowStart) but not stored, for a level whose rays nothing reuses
   // (the last level of a bake): the mask and A are all DS and IR read.
   bool keepEntries = true;
+  // A 16-ray packet with at least this many rays whose parent ray (options.previous) was blocked
+  // gets one closest-hit query instead of an occlusion query and then a closest-hit query per
+  // blocked ray. Embree answers each ray the same either way, so this changes only the time
+  // (bunny, levels 3-4: 2 to 8 do about equally well; 4 saves ~18% of level 4's trace). Tests set
+  // 1 (nearly every packet) and 17 (none) to check that.
+  int closestHitPacketMin = 4;
 };
 
 struct Visibility {
@@ -96,6 +102,7 @@ struct Visibility {
   std::vector<uint32_t> straddleCells;
   int64_t raysTraced = 0, raysReused = 0, cellsBelowHorizon = 0, occludedRays = 0, backFaceHits = 0;
   int64_t rowsWithOcclusion = 0;
+  int64_t hitPacketRays = 0;  // rays traced by a closest-hit packet query (closestHitPacketMin)
   double traceMs = 0, mergeMs = 0;
   size_t bytes() const;
 };
@@ -110,6 +117,7 @@ struct VisibilityBlock {
   std::vector<uint32_t> mask;           // per vertex of the range, wordsPerRow words (may be left empty)
   SparseRows A;                         // rows of the range, rowPtr from 0
   int64_t raysTraced = 0, raysReused = 0, cellsBelowHorizon = 0, occludedRays = 0, backFaceHits = 0;
+  int64_t hitPacketRays = 0;
 };
 
 // Fills vis's rows (vis.level, cells and wordsPerRow set) from `count` blocks that tile the
