@@ -192,6 +192,19 @@ Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const 
       for (int c = 0; c < 3; ++c) triRecords[t].normal[3 * k + c] = nrm[3 * size_t(v) + size_t(c)];
     }
   const bool keepEntries = options.keepEntries;
+  // Per parent cell, its child that keeps the parent's sample (the one ray a level reuses per
+  // parent; cellLevel builds the samples nested, so each parent has exactly one).
+  std::vector<uint32_t> reusedChild;
+  if (prev) {
+    reusedChild.assign(size_t(cells / 4), UINT32_MAX);
+    for (int64_t j = 0; j < cells; ++j)
+      if (!cl.isNewSample(j)) {
+        if (reusedChild[size_t(j / 4)] != UINT32_MAX) fail(PPRT_ERROR_INVALID_OPERATION, "cell level: two reused samples in one parent");
+        reusedChild[size_t(j / 4)] = uint32_t(j);
+      }
+    for (uint32_t c : reusedChild)
+      if (c == UINT32_MAX) fail(PPRT_ERROR_INVALID_OPERATION, "cell level: a parent without a reused sample");
+  }
   const int hitPacketMin = options.closestHitPacketMin;
 
   auto workBody = [&]() {
@@ -226,9 +239,12 @@ Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const 
     // order the pairs were made: a dense per-thread accumulator (no sort) for all but huge meshes,
     // where a stable sort of the pairs gives the same sums.
     const bool dense = nv <= options.denseMergeMaxVertices;
+    // The row's columns are marked in a bitmap and read back in order by scanning the words between
+    // the lowest and the highest marked one: the same sorted columns as sorting them, for a tenth of
+    // the time (a row has ~190 columns at level 4).
     std::vector<double> rowAcc(dense ? nv : 0, 0.0);
-    std::vector<uint8_t> rowSeen(dense ? nv : 0, 0);
-    std::vector<uint32_t> rowCols;
+    std::vector<uint64_t> rowSeen(dense ? (nv + 63) / 64 : 0, 0);
+    size_t seenLo = SIZE_MAX, seenHi = 0;
     for (;;) {
       size_t b = nextBlock.fetch_add(1);
       if (b >= nblocks || cancelled.load(std::memory_order_relaxed)) return;
@@ -266,19 +282,24 @@ Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const 
             blk.cellsBelowHorizon += int64_t(run.end - run.begin);
             continue;
           }
-          for (uint32_t j = run.begin; j < run.end; ++j) {
-            bool parentBlocked = false;
-            if (prev) {
-              const uint32_t parent = j / 4;  // non-decreasing along the runs
-              while (pe < pend && pe->cell < parent) ++pe;
-              parentBlocked = pe < pend && pe->cell == parent;
-            }
-            if (prev && !cl.isNewSample(j)) {
-              // The same sample, moved the same way: the parent cell's ray is this cell's ray.
-              if (parentBlocked) reusedHits.push_back({local, {j, pe->prim, pe->u, pe->v, run.side}});
-              ++blk.raysReused;
-            } else {
-              pending.push_back({j, uint8_t(local), run.side, uint8_t(parentBlocked)});
+          if (!prev) {
+            for (uint32_t j = run.begin; j < run.end; ++j) pending.push_back({j, uint8_t(local), run.side, 0});
+            continue;
+          }
+          // By parent: its entry in the previous level is looked up once for its (up to) 4 children.
+          for (uint32_t j = run.begin; j < run.end;) {
+            const uint32_t parent = j / 4, stop = std::min(run.end, 4 * parent + 4);
+            while (pe < pend && pe->cell < parent) ++pe;
+            const bool parentBlocked = pe < pend && pe->cell == parent;
+            const uint32_t reused = reusedChild[parent];
+            for (; j < stop; ++j) {
+              if (j == reused) {
+                // The same sample, moved the same way: the parent cell's ray is this cell's ray.
+                if (parentBlocked) reusedHits.push_back({local, {j, pe->prim, pe->u, pe->v, run.side}});
+                ++blk.raysReused;
+              } else {
+                pending.push_back({j, uint8_t(local), run.side, uint8_t(parentBlocked)});
+              }
             }
           }
         }
@@ -405,7 +426,6 @@ Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const 
         uint32_t* mask = vis.occludedMask.data() + v * vis.wordsPerRow;
         uint32_t entries = 0;
         pairs.clear();
-        rowCols.clear();
         int64_t rowPairs = 0;
         auto addPair = [&](uint32_t col, float value) {
           ++rowPairs;
@@ -413,10 +433,10 @@ Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const 
             pairs.emplace_back(col, value);
             return;
           }
-          if (!rowSeen[col]) {
-            rowSeen[col] = 1;
-            rowCols.push_back(col);
-          }
+          const size_t word = col >> 6;
+          rowSeen[word] |= uint64_t(1) << (col & 63);
+          seenLo = std::min(seenLo, word);
+          seenHi = std::max(seenHi, word);
           rowAcc[col] += value;
         };
         for (;;) {
@@ -451,13 +471,17 @@ Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const 
           blk.A.nnzBeforeMerge += rowPairs;
           blk.A.rowVertex.push_back(uint32_t(v));
           if (dense) {
-            std::sort(rowCols.begin(), rowCols.end());
-            for (uint32_t col : rowCols) {
-              blk.A.cols.push_back(col);
-              blk.A.vals.push_back(float(rowAcc[col]));
-              rowAcc[col] = 0.0;
-              rowSeen[col] = 0;
+            for (size_t word = seenLo; word <= seenHi; ++word) {
+              for (uint64_t bits = rowSeen[word]; bits != 0; bits &= bits - 1) {
+                const uint32_t col = uint32_t(word * 64 + size_t(__builtin_ctzll(bits)));
+                blk.A.cols.push_back(col);
+                blk.A.vals.push_back(float(rowAcc[col]));
+                rowAcc[col] = 0.0;
+              }
+              rowSeen[word] = 0;
             }
+            seenLo = SIZE_MAX;
+            seenHi = 0;
           } else {
             std::stable_sort(pairs.begin(), pairs.end(), [](const std::pair<uint32_t, float>& a,
                                                             const std::pair<uint32_t, float>& b) { return a.first < b.first; });
