@@ -12,6 +12,9 @@ bunny="$data/meshes/bun_zipper.ply"
 "$build/bench/pprt-bench" "$bunny" --levels 0-4 --bounces 2 --albedo 0.8 --csv "$out/core_grey.csv" | tee "$out/core_grey.txt"
 "$build/bench/pprt-bench" "$bunny" --levels 4 --bounces 2 --albedo 0.8 --rgb --csv "$out/core_rgb.csv" | tee "$out/core_rgb.txt"
 "$build/bench/pprt-bench-trace" "$bunny" 4 | tee "$out/trace_modes.txt"
+# What the bake's per-packet choice of Embree query relies on, ray by ray (exit status 1 if not).
+{ "$build/bench/pprt-bench-trace" "$bunny" 4 --check
+  "$build/bench/pprt-bench-trace" "$data/meshes/dragon_vrip_res3.ply" 4 --check; } | tee "$out/embree_check.txt"
 "$build/bench/pprt-bench-progressive" "$bunny" --levels 4 --bounces 2 --csv "$out/progressive.csv" | tee "$out/progressive.txt"
 "$build/bench/pprt-bench-skips" --data "$data" --level 4 --csv "$out/skips.csv" | tee "$out/skips.txt"
 # The CLI end to end: loaded mesh to written transport, as a user runs it.
