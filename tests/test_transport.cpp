@@ -328,4 +328,12 @@ TEST_CASE("a bake stopped by the bounce cap says so and estimates the energy lef
   auto converged = nlohmann::json::parse(bake(open, 2, 200).reportJson)["levels"][0];
   CHECK_FALSE(converged["stopped_at_bounce_cap"].get<bool>());
   CHECK(converged["bounces_run"].get<int>() < 200);
+  // Level 2's 96 cells are two IR chunks: every chunk runs bounce 0, and each stops on its own.
+  const int chunks = converged["ir_chunks"].get<int>();
+  CHECK(chunks == 2);
+  const auto perBounce = converged["bounce_chunks"].get<std::vector<int>>();
+  REQUIRE(perBounce.size() == size_t(converged["bounces_run"].get<int>() + 1));
+  CHECK(perBounce.front() == chunks);
+  CHECK(perBounce.back() >= 1);
+  for (size_t b = 1; b < perBounce.size(); ++b) CHECK(perBounce[b] <= perBounce[b - 1]);
 }

@@ -137,6 +137,17 @@ void printBakeReport(const std::string& text) {
                 (long long)l["rows_with_occlusion"], (long long)l["ir_nnz"], (long long)l["ir_nnz_before_merge"],
                 int(l["bounces_run"]));
     for (auto& e : l["bounce_energy_fraction"]) std::printf(" %.3g", double(e));
+    // Chunks of cells stop bouncing one by one: say so when a late bounce summed fewer of them.
+    if (l.contains("bounce_chunks") && l.contains("ir_chunks")) {
+      const int chunks = l["ir_chunks"].get<int>();
+      bool partial = false;
+      for (auto& c : l["bounce_chunks"]) partial = partial || c.get<int>() < chunks;
+      if (partial) {
+        std::printf(" (chunks of %d cells that ran each bounce, of %d:", int(l["cells"]) < 16 ? 16 : 64, chunks);
+        for (auto& c : l["bounce_chunks"]) std::printf(" %d", c.get<int>());
+        std::printf(")");
+      }
+    }
     if (l.value("stopped_at_bounce_cap", false)) {
       double left = l.value("energy_left_fraction_estimate", 0.0);
       if (left < 0)

@@ -365,6 +365,7 @@ void addInterreflections(const std::shared_ptr<ClDevice>& dev, const SceneData& 
     return s;
   };
   rep.bounceEnergy.assign(size_t(o.bounces) + 1, 0.0);
+  rep.bounceChunks.assign(size_t(o.bounces) + 1, 0);
   if (cb.live) {
     cb.live->bounce = 0;
     cb.live->bounceCap = o.bounces;
@@ -385,6 +386,7 @@ void addInterreflections(const std::shared_ptr<ClDevice>& dev, const SceneData& 
             "read row sums");
     double e0 = sumSlots(hostEnergy), total = e0;
     rep.bounceEnergy[0] += e0;
+    rep.bounceChunks[0] += 1;
     cl_mem prev = p0.mem, cur = q1.mem, spare = q2.mem;
     for (int b = 1; b <= o.bounces; ++b) {
       // One launch per channel (see pprt_ir_channel): the stop below still sums all channels.
@@ -399,6 +401,7 @@ void addInterreflections(const std::shared_ptr<ClDevice>& dev, const SceneData& 
               "read IR energy");
       double eb = sumFloats(hostEnergy, size_t(channels) * rows);
       rep.bounceEnergy[size_t(b)] += eb;
+      rep.bounceChunks[size_t(b)] += 1;
       rep.bouncesRun = std::max(rep.bouncesRun, b);
       if (cb.live) cb.live->bounce = rep.bouncesRun;
       total += eb;
@@ -413,6 +416,8 @@ void addInterreflections(const std::shared_ptr<ClDevice>& dev, const SceneData& 
   }
   checkCL(clFinish(q), "clFinish (IR)");
   rep.bounceEnergy.resize(size_t(rep.bouncesRun) + 1);
+  rep.bounceChunks.resize(size_t(rep.bouncesRun) + 1);
+  rep.irChunks = int(nchunks);
   rep.irMs = ir.ms();
 }
 
@@ -436,6 +441,10 @@ nlohmann::json levelJson(const LevelReport& r) {
   j["ir_skipped"] = r.irSkipped;
   j["bounces_run"] = r.bouncesRun;
   j["bounce_energy"] = r.bounceEnergy;
+  if (r.irChunks > 0) {
+    j["ir_chunks"] = r.irChunks;
+    j["bounce_chunks"] = r.bounceChunks;
+  }
   std::vector<double> rel;
   double total = 0;
   for (double e : r.bounceEnergy) total += e;

@@ -65,6 +65,10 @@ struct LevelReport {
   int64_t rowsWithOcclusion = 0, irRows = 0, nnzBeforeMerge = 0, nnz = 0;
   int bouncesRun = 0;
   std::vector<double> bounceEnergy;     // sum over T_b (b = 0: direct)
+  // IR runs in chunks of cells, each stopping on its own (adaptive): bounceChunks[b] chunks ran
+  // bounce b, of irChunks, so a late bounce's energy sums fewer chunks than an early one's.
+  std::vector<int> bounceChunks;
+  int irChunks = 0;
   double traceMs = 0, mergeMs = 0, dsMs = 0, irMs = 0, publishedMs = 0;
   bool irSkipped = false;
   int channels = 1;
