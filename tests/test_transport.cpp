@@ -236,21 +236,35 @@ TEST_CASE("results are bit-identical with 1 and 2 threads and across runs", "[tr
   CHECK(std::memcmp(b.data(), c.data(), b.size() * sizeof(float)) == 0);
 }
 
+namespace {
+
+void checkSameOperator(const SparseRows& a, const SparseRows& b) {
+  CHECK(a.rowVertex == b.rowVertex);
+  CHECK(a.rowPtr == b.rowPtr);
+  CHECK(a.cols == b.cols);
+  REQUIRE(a.vals.size() == b.vals.size());
+  CHECK(std::memcmp(a.vals.data(), b.vals.data(), a.vals.size() * sizeof(float)) == 0);
+}
+
+VisibilityOptions levelOptions(int level) {
+  VisibilityOptions o;
+  o.level = level;
+  o.threads = 2;
+  return o;
+}
+
+}  // namespace
+
 TEST_CASE("the dense and the sorted merge of A's rows give the same operator", "[transport]") {
   SceneData s = sphereOnPlane(true);
   SceneBvh bvh(testDevice()->embree(), s);
-  VisibilityOptions o;
-  o.level = 3;
-  o.threads = 2;
+  VisibilityOptions o = levelOptions(3);
   Visibility dense = computeVisibility(s, bvh, o);
   o.denseMergeMaxVertices = 0;
   Visibility sorted = computeVisibility(s, bvh, o);
   REQUIRE(dense.A.nnz() > 1000);
   CHECK(dense.A.nnzBeforeMerge > int64_t(dense.A.nnz()));  // there was something to merge
-  CHECK(dense.A.rowVertex == sorted.A.rowVertex);
-  CHECK(dense.A.rowPtr == sorted.A.rowPtr);
-  CHECK(dense.A.cols == sorted.A.cols);
-  CHECK(std::memcmp(dense.A.vals.data(), sorted.A.vals.data(), dense.A.vals.size() * sizeof(float)) == 0);
+  checkSameOperator(dense.A, sorted.A);
 }
 
 TEST_CASE("visibility is the same whichever Embree query each packet gets", "[transport]") {
@@ -259,9 +273,7 @@ TEST_CASE("visibility is the same whichever Embree query each packet gets", "[tr
   // blocked ray; Embree must answer every ray the same both ways.
   SceneData s = sphereOnPlane(true);
   SceneBvh bvh(testDevice()->embree(), s);
-  VisibilityOptions o;
-  o.level = 2;
-  o.threads = 2;
+  VisibilityOptions o = levelOptions(2);
   Visibility parent = computeVisibility(s, bvh, o);
   o.level = 3;
   o.closestHitPacketMin = 17;  // never
@@ -275,8 +287,7 @@ TEST_CASE("visibility is the same whichever Embree query each packet gets", "[tr
     CHECK(v.rowStart == reference.rowStart);
     CHECK(std::memcmp(v.entries.data(), reference.entries.data(), v.entries.size() * sizeof(OccludedEntry)) == 0);
     CHECK(v.occludedMask == reference.occludedMask);
-    CHECK(v.A.cols == reference.A.cols);
-    CHECK(std::memcmp(v.A.vals.data(), reference.A.vals.data(), v.A.vals.size() * sizeof(float)) == 0);
+    checkSameOperator(v.A, reference.A);
   };
   for (int min : {4, 1}) {
     o.closestHitPacketMin = min;
