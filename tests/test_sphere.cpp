@@ -308,6 +308,53 @@ TEST_CASE("clipped cosine is additive over children, straddling cells included",
   }
 }
 
+TEST_CASE("the host's clippedCosine (edge tables) equals the shared formula in double", "[sphere]") {
+  // The visibility's weights use the table-driven version; the kernels and the tests' references
+  // use pprt_clipped_cosine. Both against long double, at levels 0-5: random normals, normals
+  // with a corner exactly on the horizon and normals along a cell edge's great circle.
+  std::mt19937 rng(7);
+  std::normal_distribution<double> g;
+  for (int level = 0; level <= 5; ++level) {
+    const CellLevel& cl = cellLevel(level);
+    std::vector<Vec3> normals;
+    for (int i = 0; i < 40; ++i) normals.push_back(normalize(Vec3(g(rng), g(rng), g(rng))));
+    for (int i = 0; i < 20; ++i) {
+      const int64_t j = int64_t(rng() % uint32_t(cl.count));
+      const Vec3& a = cl.corners[size_t(4 * j)];
+      const Vec3& b = cl.corners[size_t(4 * j + 1)];
+      normals.push_back(normalize(cross(a, b)));                          // a and b on the horizon
+      normals.push_back(normalize(cross(a, normalize(Vec3(g(rng), g(rng), g(rng))))));  // a on it
+    }
+    double worst = 0, wRef = 0, wFast = 0;
+    int64_t straddling = 0;
+    for (const Vec3& n : normals)
+      for (int64_t j = 0; j < cl.count; ++j) {
+        if (horizonClass(cl, j, n) != Horizon::Straddles) continue;
+        ++straddling;
+        double c[12];
+        for (int k = 0; k < 4; ++k)
+          for (int q = 0; q < 3; ++q) c[3 * k + q] = cl.corners[size_t(4 * j + k)][q];
+        const double ref = pprt_clipped_cosine<double>(c, n.x, n.y, n.z);
+        const double fast = clippedCosine(cl, j, n);
+        worst = std::max(worst, std::fabs(fast - ref) / cl.solidAngle[size_t(j)]);
+        long double cl12[12];
+        for (int k = 0; k < 12; ++k) cl12[k] = c[k];
+        const long double truth = pprt_clipped_cosine<long double>(cl12, n.x, n.y, n.z);
+        wRef = std::max(wRef, double(std::fabs(ref - truth)) / cl.solidAngle[size_t(j)]);
+        wFast = std::max(wFast, double(std::fabs(fast - truth)) / cl.solidAngle[size_t(j)]);
+      }
+    INFO("level " << level << ", " << straddling << " straddling (cell, normal) pairs");
+    CHECK(straddling > 100);
+    // Relative to the cell's solid angle, F's natural scale. Both formulas lose ~eps/h to the
+    // cancellation in Lambert's sum (h: the cell's size); measured at level 5: 1.4e-14 (shared
+    // formula) and 7e-14 (tables) against long double, far below the float rounding (6e-8) of the
+    // weights they feed.
+    CHECK(worst < 1e-12);
+    CHECK(wRef < 1e-12);
+    CHECK(wFast < 1e-12);
+  }
+}
+
 TEST_CASE("pprt_clipped_cosine handles corners on the horizon and tiny cells", "[sphere]") {
   // N = (1,-1,0)/sqrt2: the horizon x = y runs exactly through four cube corners (+-1,+-1,+-1).
   const CellLevel& l0 = cellLevel(0);

@@ -118,6 +118,7 @@ std::unique_ptr<CellLevel> buildLevel(int level) {
   cl->cornersF.resize(size_t(cl->count) * 12);
   cl->vectorIrradiance.resize(size_t(cl->count) * 3);
   cl->vectorIrradianceF.resize(size_t(cl->count) * 3);
+  cl->edges.resize(size_t(cl->count) * 4);
   cl->solidAngle.resize(size_t(cl->count));
   cl->samples.resize(size_t(cl->count));
   cl->sampleRank.assign(size_t(cl->count), UINT32_MAX);
@@ -153,6 +154,13 @@ std::unique_ptr<CellLevel> buildLevel(int level) {
           }
           w = w * 0.5;
           if (dot(w, centroid) < 0) w = -w;
+          for (int k = 0; k < 4; ++k) {
+            const Vec3& a = cl->corners[size_t(4 * j + k)];
+            const Vec3& b = cl->corners[size_t(4 * j + (k + 1) % 4)];
+            const Vec3 c = cross(a, b - a);  // = a x b, accurate for short edges (see pprt_shared.h)
+            const double sc = length(c), cosine = dot(a, b);
+            cl->edges[size_t(4 * j + k)] = {sc > 0 ? c / sc : Vec3(), std::atan2(sc, cosine), sc, cosine};
+          }
           for (int k = 0; k < 3; ++k) {
             cl->vectorIrradiance[size_t(3 * j + k)] = w[k];
             cl->vectorIrradianceF[size_t(3 * j + k)] = float(w[k]);
@@ -211,14 +219,58 @@ const CellLevel& cellLevel(int level) {
 }
 
 double clippedCosine(const CellLevel& cells, int64_t cell, const Vec3& normal) {
-  double c[12];
+  // The polygon and Lambert's sum of pprt_clipped_cosine (same clip, same vertex order), with each
+  // edge's angle and great-circle normal taken from the cell's edge table where the edge lies on a
+  // cell edge: a whole edge needs no trigonometry; a cut one, corner a to crossing q on edge
+  // a -> b with q ~ (1-t) a + t b, has angle atan2(t sin(ab), (1-t) + t cos(ab)) (and from q to b,
+  // t and 1-t swapped); only the edge along the horizon takes the general formula. About twice as
+  // fast as the shared formula in double, to ~1e-15 relative (test_sphere compares the two).
+  const Vec3* c = &cells.corners[size_t(4 * cell)];
+  const CellLevel::Edge* e = &cells.edges[size_t(4 * cell)];
+  double d[4];
+  bool anyAbove = false;
   for (int k = 0; k < 4; ++k) {
-    const Vec3& v = cells.corners[size_t(4 * cell + k)];
-    c[3 * k] = v.x;
-    c[3 * k + 1] = v.y;
-    c[3 * k + 2] = v.z;
+    d[k] = dot(c[k], normal);
+    anyAbove = anyAbove || d[k] > 0;
   }
-  return pprt_clipped_cosine<double>(c, normal.x, normal.y, normal.z);
+  if (!anyAbove) return 0.0;
+  struct Vertex {
+    Vec3 p;          // a corner, or an (unnormalised) crossing
+    int edge;        // the corner's index, or the cell edge the crossing lies on
+    bool crossing;
+    double t;        // the crossing's position along its edge
+  };
+  Vertex poly[PPRT_CLIP_MAX_VERTICES];
+  int m = 0;
+  for (int i = 0; i < 4; ++i) {
+    const int j = (i + 1) & 3;
+    if (d[i] >= 0) poly[m++] = {c[i], i, false, 0.0};
+    if ((d[i] > 0 && d[j] < 0) || (d[i] < 0 && d[j] > 0)) {
+      const double t = d[i] / (d[i] - d[j]);
+      poly[m++] = {c[i] + (c[j] - c[i]) * t, i, true, t};
+    }
+  }
+  if (m < 3) return 0.0;
+  double sum = 0;
+  for (int i = 0; i < m; ++i) {
+    const Vertex& a = poly[i];
+    const Vertex& b = poly[i + 1 == m ? 0 : i + 1];
+    if (!a.crossing && !b.crossing && b.edge == ((a.edge + 1) & 3)) {
+      const CellLevel::Edge& E = e[a.edge];  // a whole cell edge
+      sum += E.angle * dot(E.normal, normal);
+    } else if (!a.crossing && b.crossing && b.edge == a.edge) {
+      const CellLevel::Edge& E = e[a.edge];  // from a corner to the crossing on its edge
+      sum += std::atan2(b.t * E.sine, (1 - b.t) + b.t * E.cosine) * dot(E.normal, normal);
+    } else if (a.crossing && !b.crossing && b.edge == ((a.edge + 1) & 3)) {
+      const CellLevel::Edge& E = e[a.edge];  // from a crossing to its edge's end corner
+      sum += std::atan2((1 - a.t) * E.sine, a.t + (1 - a.t) * E.cosine) * dot(E.normal, normal);
+    } else {
+      const Vec3 w = cross(a.p, b.p - a.p);  // = a x b along the horizon, accurate when short
+      const double s = length(w);
+      if (s > 0) sum += std::atan2(s, dot(a.p, b.p)) * dot(w, normal) / s;
+    }
+  }
+  return 0.5 * std::fabs(sum);
 }
 
 Horizon horizonClass(const CellLevel& cells, int64_t cell, const Vec3& normal) {

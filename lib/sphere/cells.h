@@ -41,6 +41,15 @@ struct CellLevel {
   // above the horizon F(N, j) = N . W_j, a dot product instead of a clipped polygon.
   std::vector<double> vectorIrradiance;
   std::vector<float> vectorIrradianceF;
+  // Per cell, its 4 edges (corner k to corner k+1): the unit normal of the edge's great circle
+  // (corner k x corner k+1, normalised) and the edge's angle, its sine and cosine. Lambert's formula
+  // for a clipped cell then needs no trigonometry on the edges the horizon leaves whole, and one
+  // cheap atan2 on those it cuts (clippedCosine).
+  struct Edge {
+    Vec3 normal;
+    double angle, sine, cosine;
+  };
+  std::vector<Edge> edges;
   // A sample is new at this level (not a sample of level-1) iff sampleRank >= 4^(level-1).
   bool isNewSample(int64_t cell) const { return level == 0 || sampleRank[cell] >= (1u << (2 * (level - 1))); }
 };

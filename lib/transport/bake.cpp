@@ -172,7 +172,7 @@ int64_t estimateBakeBytes(const SceneData& scene, const BakeOptions& o, double o
     L.rows = pairs > 0 ? referenced : 0;
     L.A = L.rows * (8 * perRow + 8);
     L.C = 3 * channels * nv * kIrWidth * 4 + 4 * channels * (L.rows + 2 * nv);
-    L.tables = 216 * double(cells);  // the cached cellLevel tables
+    L.tables = 408 * double(cells);  // the cached cellLevel tables (with the edge table)
     return L;
   };
   // Embree BVH (high quality: ~160 B per triangle with build scratch), the centred vertices and the
