@@ -95,6 +95,28 @@ using Block = VisibilityBlock;
 constexpr size_t kBlockVertices = 64;
 const double kSinHorizonLift = std::sin(kHorizonLift);  // traceDirection moves samples below this
 
+// std::allocator, but resize() leaves new elements of trivial types uninitialised: the pending-ray
+// list is grown by a vertex's bound, written through a pointer and cut back (push_back per ray cost
+// ~15% of the trace's own time at level 3, reloading and storing the vector's end every time).
+template <typename T>
+struct UninitAllocator : std::allocator<T> {
+  template <typename U>
+  struct rebind {
+    using other = UninitAllocator<U>;
+  };
+  UninitAllocator() = default;
+  template <typename U>
+  UninitAllocator(const UninitAllocator<U>&) noexcept {}
+  template <typename U>
+  void construct(U* p) noexcept {
+    ::new (static_cast<void*>(p)) U;
+  }
+  template <typename U, typename... Args>
+  void construct(U* p, Args&&... args) {
+    ::new (static_cast<void*>(p)) U(std::forward<Args>(args)...);
+  }
+};
+
 // An occluded cell of one vertex, and where the cell lies relative to its horizon.
 struct CellHit {
   uint32_t cell, prim;
@@ -228,7 +250,7 @@ Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const 
       double dx, dy, dz;  // the ray direction, for the back-face test
       uint32_t tri[3];    // the hit triangle's vertices, copied by the back-face pass
     };
-    std::vector<PendingRay> pending;
+    std::vector<PendingRay, UninitAllocator<PendingRay>> pending;
     std::vector<BlockHit> reusedHits;
     std::vector<TracedHit> tracedHits;
     std::vector<const CellLevel*> levels;
@@ -275,6 +297,12 @@ Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const 
         }
         const size_t firstStraddle = blk.straddleCells.size();
         classifyCells(levels, options.level, n, runs);
+        size_t bound = 0;  // rays this vertex may add: its cells not skipped below the horizon
+        for (const CellRun& run : runs)
+          if (!(options.skipHorizon && run.side == Horizon::Below)) bound += run.end - run.begin;
+        const size_t pendingBefore = pending.size();
+        pending.resize(pendingBefore + bound);
+        PendingRay* out = pending.data() + pendingBefore;
         for (const CellRun& run : runs) {
           if (run.side == Horizon::Straddles)
             for (uint32_t j = run.begin; j < run.end; ++j) blk.straddleCells.push_back(j);
@@ -283,7 +311,7 @@ Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const 
             continue;
           }
           if (!prev) {
-            for (uint32_t j = run.begin; j < run.end; ++j) pending.push_back({j, uint8_t(local), run.side, 0});
+            for (uint32_t j = run.begin; j < run.end; ++j) *out++ = {j, uint8_t(local), run.side, 0};
             continue;
           }
           // By parent: its entry in the previous level is looked up once for its (up to) 4 children.
@@ -298,11 +326,12 @@ Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const 
                 if (parentBlocked) reusedHits.push_back({local, {j, pe->prim, pe->u, pe->v, run.side}});
                 ++blk.raysReused;
               } else {
-                pending.push_back({j, uint8_t(local), run.side, uint8_t(parentBlocked)});
+                *out++ = {j, uint8_t(local), run.side, uint8_t(parentBlocked)};
               }
             }
           }
         }
+        pending.resize(size_t(out - pending.data()));
         blk.straddleCount[local] = uint32_t(blk.straddleCells.size() - firstStraddle);
       }
       // 2. Trace the block's rays in 16-ray occlusion packets (mostly one origin, neighbouring
