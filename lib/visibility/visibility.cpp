@@ -96,8 +96,9 @@ constexpr size_t kBlockVertices = 64;
 const double kSinHorizonLift = std::sin(kHorizonLift);  // traceDirection moves samples below this
 
 // std::allocator, but resize() leaves new elements of trivial types uninitialised: the pending-ray
-// list is grown by a vertex's bound, written through a pointer and cut back (push_back per ray cost
-// ~15% of the trace's own time at level 3, reloading and storing the vector's end every time).
+// list is grown by a vertex's bound, written through a pointer and cut back (push_back's
+// bookkeeping was the trace's hottest line of its own code at level 3, ~15% of its samples over
+// all its vectors; this list is the busiest).
 template <typename T>
 struct UninitAllocator : std::allocator<T> {
   template <typename U>
@@ -262,8 +263,8 @@ Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const 
     // where a stable sort of the pairs gives the same sums.
     const bool dense = nv <= options.denseMergeMaxVertices;
     // The row's columns are marked in a bitmap and read back in order by scanning the words between
-    // the lowest and the highest marked one: the same sorted columns as sorting them, for a tenth of
-    // the time (a row has ~190 columns at level 4).
+    // the lowest and the highest marked one: the same sorted columns as sorting them (the sort of
+    // ~190 columns per row was ~2.5% of a level-4 trace's profile).
     std::vector<double> rowAcc(dense ? nv : 0, 0.0);
     std::vector<uint64_t> rowSeen(dense ? (nv + 63) / 64 : 0, 0);
     size_t seenLo = SIZE_MAX, seenHi = 0;
