@@ -298,6 +298,71 @@ TEST_CASE("visibility is the same whichever Embree query each packet gets", "[tr
   }
 }
 
+TEST_CASE("a vertex's free near field holds no geometry, and rays started past it get the same answers", "[transport]") {
+  // A sphere resting on a plane (concave where they meet) and the inside of a box (creases, corners).
+  for (SceneData s : {sphereOnPlane(false), pprt_test::toScene(pprt_test::box(2.0, 6, /*inward=*/true), 0.5f)}) {
+    SceneBvh bvh(testDevice()->embree(), s);
+    const size_t nv = s.vertexCount();
+    bvh.prepareNearFields(s, 2);
+    std::vector<float> radius(nv), sine(nv);
+    for (size_t v = 0; v < nv; ++v) {
+      radius[v] = bvh.nearRadius(v);
+      sine[v] = bvh.nearSine(v);
+    }
+    // The contract, ray by ray: a direction above the near field's sine meets nothing within its
+    // radius (Embree's closest hit on [0, radius]); some vertices have one, some (in a crease) not.
+    const CellLevel& cl = cellLevel(4);
+    int64_t checked = 0, withField = 0, withoutField = 0;
+    RTCIntersectContext ctx;
+    for (size_t v = 0; v < nv; ++v) {
+      const Vec3 n(s.normals[3 * v], s.normals[3 * v + 1], s.normals[3 * v + 2]);
+      (sine[v] <= 1.0f ? withField : withoutField) += 1;
+      const Vec3 o = bvh.origin(v);
+      for (int64_t j = 0; j < cl.count; ++j) {
+        const Vec3 d = cl.samples[size_t(j)];
+        if (!(dot(d, n) > double(sine[v]))) continue;
+        RTCRayHit rh;
+        rh.ray.org_x = float(o.x), rh.ray.org_y = float(o.y), rh.ray.org_z = float(o.z);
+        rh.ray.dir_x = float(d.x), rh.ray.dir_y = float(d.y), rh.ray.dir_z = float(d.z);
+        rh.ray.tnear = 0, rh.ray.tfar = radius[v], rh.ray.mask = ~0u, rh.ray.flags = 0, rh.ray.time = 0;
+        rh.hit.geomID = RTC_INVALID_GEOMETRY_ID;
+        rtcInitIntersectContext(&ctx);
+        rtcIntersect1(bvh.handle(), &ctx, &rh);
+        REQUIRE(rh.hit.geomID == RTC_INVALID_GEOMETRY_ID);
+        ++checked;
+      }
+    }
+    INFO("vertices " << nv << " with a near field " << withField << ", rays checked " << checked);
+    CHECK(checked > 10000);
+    CHECK(withField > int64_t(nv) / 2);
+    CHECK(withoutField > 0);
+    // Visibility with and without: the same bits, one-shot and reusing a parent level.
+    VisibilityOptions o = levelOptions(2);
+    o.nearField = false;
+    Visibility parent = computeVisibility(s, bvh, o);
+    o.level = 3;
+    for (const Visibility* previous : std::vector<const Visibility*>{nullptr, &parent}) {
+      o.previous = previous;
+      o.nearField = false;
+      Visibility reference = computeVisibility(s, bvh, o);
+      CHECK(reference.nearFieldRays == 0);
+      REQUIRE(reference.occludedRays > 1000);
+      o.nearField = true;
+      for (int run = 0; run < 2; ++run) {
+        Visibility v = computeVisibility(s, bvh, o);
+        INFO("rays " << v.raysTraced << " near field " << v.nearFieldRays);
+        CHECK(v.nearFieldRays > v.raysTraced / 10);
+        CHECK(v.nearFieldRays < v.raysTraced);
+        REQUIRE(v.entries.size() == reference.entries.size());
+        CHECK(v.rowStart == reference.rowStart);
+        CHECK(std::memcmp(v.entries.data(), reference.entries.data(), v.entries.size() * sizeof(OccludedEntry)) == 0);
+        CHECK(v.occludedMask == reference.occludedMask);
+        checkSameOperator(v.A, reference.A);
+      }
+    }
+  }
+}
+
 TEST_CASE("skips: horizon cells are not traced, grey is one channel, unoccluded rows get no IR", "[transport][skip]") {
   SceneData s = sphereOnPlane(false);
   BakeOptions o;

@@ -175,11 +175,11 @@ int64_t estimateBakeBytes(const SceneData& scene, const BakeOptions& o, double o
     L.tables = 408 * double(cells);  // the cached cellLevel tables (with the edge table)
     return L;
   };
-  // Embree BVH (high quality: ~160 B per triangle with build scratch), the centred vertices and the
-  // ray origins; per ray thread, one vertex's cell results, pairs and pending list.
+  // Embree BVH (high quality: ~160 B per triangle with build scratch), the centred vertices, the
+  // ray origins and near fields (48 B per vertex together); per ray thread, one vertex's cell results, pairs and pending list.
   const double cellsR = double(cellCount(o.level));
   const int threads = std::max(1, o.threads > 0 ? o.threads : hardwareThreads());
-  const double fixed = 160 * double(scene.triangleCount()) + 40 * nv + threads * cellsR * (16 + 4 + 24 * f) + (2 << 20);
+  const double fixed = 160 * double(scene.triangleCount()) + 48 * nv + threads * cellsR * (16 + 4 + 24 * f) + (2 << 20);
 
   auto tracing = [](const Level& L) { return L.M + 1.15 * (L.I + L.A + L.S); };
   auto heldVisibility = [](const Level& L) { return L.I; };  // after its level: I only (M, S, A released)
@@ -429,6 +429,7 @@ nlohmann::json levelJson(const LevelReport& r) {
   j["cells"] = r.cells;
   j["rays_traced"] = r.raysTraced;
   j["rays_reused"] = r.raysReused;
+  j["near_field_rays"] = r.nearFieldRays;
   j["cells_below_horizon_skipped"] = r.cellsBelowHorizon;
   j["occluded_rays"] = r.occludedRays;
   j["back_face_hits"] = r.backFaceHits;
@@ -563,6 +564,7 @@ BakeResult runBake(const std::shared_ptr<ClDevice>& dev, const std::shared_ptr<c
     rep.cells = vis->cells;
     rep.raysTraced = vis->raysTraced;
     rep.raysReused = vis->raysReused;
+    rep.nearFieldRays = vis->nearFieldRays;
     rep.cellsBelowHorizon = vis->cellsBelowHorizon;
     rep.occludedRays = vis->occludedRays;
     rep.backFaceHits = vis->backFaceHits;

@@ -63,6 +63,7 @@ struct LevelReport {
   int level = 0;
   int64_t cells = 0, raysTraced = 0, raysReused = 0, cellsBelowHorizon = 0, occludedRays = 0, backFaceHits = 0;
   int64_t rowsWithOcclusion = 0, irRows = 0, nnzBeforeMerge = 0, nnz = 0;
+  int64_t nearFieldRays = 0;  // traced rays started past their vertex's free near field
   int bouncesRun = 0;
   std::vector<double> bounceEnergy;     // sum over T_b (b = 0: direct)
   // IR runs in chunks of cells, each stopping on its own (adaptive): bounceChunks[b] chunks ran

@@ -79,6 +79,149 @@ SceneBvh::~SceneBvh() {
   if (scene_) rtcReleaseScene(scene_);
 }
 
+namespace {
+
+// The largest dot(n, u) over the directions u from o to the points of the triangle whose corners,
+// seen from o, are the unit directions u[3] (p: the corners themselves): the central projection of
+// a triangle is the spherical triangle of its corner directions, whose maximum of a linear function
+// lies at a corner, inside an edge's arc, or at n itself when n is inside.
+double maxTriangleSine(const Vec3& o, const Vec3& n, const Vec3 p[3], const Vec3 u[3], double corners) {
+  // n inside the projection: the ray along n meets the triangle's plane inside the triangle.
+  const double s0 = dot(n, cross(u[0], u[1])), s1 = dot(n, cross(u[1], u[2])), s2 = dot(n, cross(u[2], u[0]));
+  if ((s0 >= 0 && s1 >= 0 && s2 >= 0) || (s0 <= 0 && s1 <= 0 && s2 <= 0)) {
+    const Vec3 N = cross(p[1] - p[0], p[2] - p[0]);
+    const double den = dot(N, n);
+    if (den == 0 || dot(N, p[0] - o) / den > 0) return 1.0;
+  }
+  double best = corners;
+  for (int k = 0; k < 3; ++k) {
+    const Vec3& a = u[k];
+    const Vec3& b = u[(k + 1) % 3];
+    Vec3 m = cross(a, b);
+    const double ml = length(m);
+    if (!(ml > 1e-300)) {
+      if (dot(a, b) < 0) return 1.0;  // o on the edge: the arc is half a great circle
+      continue;                       // a point: counted above
+    }
+    m = m / ml;
+    const Vec3 q = n - m * dot(n, m);  // n projected onto the arc's great circle
+    if (dot(cross(a, q), m) >= 0 && dot(cross(q, b), m) >= 0) best = std::max(best, length(q));
+  }
+  return best;
+}
+
+// What the point query hands each leaf primitive: the vertex's frame and the highest sine so far.
+struct NearFieldQuery {
+  const SceneData* scene;
+  Vec3 centre, o, n;
+  double high;  // the largest sine of a near triangle so far (0: traced rays are above the horizon)
+};
+
+bool nearFieldPrimitive(RTCPointQueryFunctionArguments* args) {
+  NearFieldQuery& q = *static_cast<NearFieldQuery*>(args->userPtr);
+  if (q.high >= 1.0) return false;
+  const SceneData& scene = *q.scene;
+  Vec3 p[3], u[3];
+  double h[3];
+  bool above = false;
+  for (int k = 0; k < 3; ++k) {
+    const size_t c = scene.triangles[3 * size_t(args->primID) + size_t(k)];
+    p[k] = Vec3(double(scene.positions[3 * c]) - q.centre.x, double(scene.positions[3 * c + 1]) - q.centre.y,
+                double(scene.positions[3 * c + 2]) - q.centre.z);
+    h[k] = dot(p[k] - q.o, q.n);
+    above = above || h[k] > 0;
+  }
+  // Its points are convex mixes of corners at or below o's tangent plane: no traced ray meets it.
+  if (!above) return false;
+  double corners = -1.0;
+  for (int k = 0; k < 3; ++k) {
+    const double l = length(p[k] - q.o);
+    if (!(l > 0)) {  // the origin on a corner: anything may touch it
+      q.high = 1.0;
+      return false;
+    }
+    u[k] = (p[k] - q.o) / l;
+    corners = std::max(corners, h[k] / l);
+  }
+  // A cheap bound first: a point of the projection is x/|x| for x in the flat triangle of the u[k],
+  // so its sine is at most corners / min|x|, min|x| >= the distance from o to that triangle's plane.
+  const Vec3 N = cross(u[1] - u[0], u[2] - u[0]);
+  const double area = length(N);
+  if (area > 0) {
+    const double planeDistance = std::fabs(dot(N, u[0])) / area;
+    if (corners > 0 && planeDistance > 0 && corners <= q.high * planeDistance) return false;
+  }
+  q.high = std::max(q.high, maxTriangleSine(q.o, q.n, p, u, corners));
+  return false;
+}
+
+}  // namespace
+
+void SceneBvh::computeNearField(const SceneData& scene, size_t v) const {
+  // Margin in sine above the highest near triangle: keeps a ray said to be clear at least ~1e-3
+  // of its distance away from every near triangle, far above float rounding.
+  constexpr double kMargin = 1e-3;
+  nearSine_[v] = 2.0f;
+  const Vec3 n(scene.normals[3 * v], scene.normals[3 * v + 1], scene.normals[3 * v + 2]);
+  const double r = nearRadius_[v] / (1.0 - 1e-4);
+  if (!(r > 0) || dot(n, n) == 0) return;
+  NearFieldQuery q{&scene, centre_, origin(v), n, 0.0};
+  // Every triangle whose leaf box meets the ball (a superset of those within r).
+  RTCPointQuery query;
+  query.x = float(q.o.x);
+  query.y = float(q.o.y);
+  query.z = float(q.o.z);
+  query.radius = float(r * 1.001);
+  query.time = 0.0f;
+  RTCPointQueryContext ctx;
+  rtcInitPointQueryContext(&ctx);
+  rtcPointQuery(scene_, &query, &ctx, nearFieldPrimitive, &q);
+  if (q.high + kMargin < 1.0) nearSine_[v] = float(q.high + kMargin);
+}
+
+void SceneBvh::prepareNearFields(const SceneData& scene, int threads) const {
+  std::call_once(nearFieldsOnce_, [&] {
+    const size_t nv = scene.vertexCount();
+    // The radius: the vertex's longest edge (bunny, level 3: 12% less trace time for 89 ms of one
+    // thread to find the near fields; twice the edge saved 14% for 238 ms, 0.7 times 9% for 69).
+    // Stored a little short: Embree measures t in units of the float direction's length (1 within
+    // ~1e-7), and the segment [0, radius] must stay inside the ball searched.
+    std::vector<double> longest(nv, 0.0);
+    for (size_t t = 0; t < scene.triangleCount(); ++t) {
+      const uint32_t* f = &scene.triangles[3 * t];
+      for (int i = 0; i < 3; ++i) {
+        const uint32_t a = f[i], b = f[(i + 1) % 3];
+        double e2 = 0;
+        for (int k = 0; k < 3; ++k) {
+          const double d = double(scene.positions[3 * size_t(a) + size_t(k)]) - double(scene.positions[3 * size_t(b) + size_t(k)]);
+          e2 += d * d;
+        }
+        longest[a] = std::max(longest[a], e2);
+        longest[b] = std::max(longest[b], e2);
+      }
+    }
+    nearRadius_.resize(nv);
+    nearSine_.assign(nv, 2.0f);
+    for (size_t v = 0; v < nv; ++v) nearRadius_[v] = float(std::sqrt(longest[v]) * (1.0 - 1e-4));
+    // In the scene's spatial order: neighbouring vertices share most of their near triangles, which
+    // then stay in cache.
+    const std::vector<uint32_t>& order = scene.spatialOrder;
+    const bool ordered = order.size() == nv;
+    std::atomic<size_t> next{0};
+    auto work = [&] {
+      for (;;) {
+        const size_t i0 = next.fetch_add(256);
+        if (i0 >= nv) return;
+        for (size_t i = i0; i < std::min(nv, i0 + 256); ++i) computeNearField(scene, ordered ? order[i] : i);
+      }
+    };
+    std::vector<std::thread> pool;
+    for (int t = 1; t < threads; ++t) pool.emplace_back(work);
+    work();
+    for (auto& t : pool) t.join();
+  });
+}
+
 size_t Visibility::bytes() const {
   return rowStart.size() * sizeof(uint64_t) + entries.size() * sizeof(OccludedEntry) +
          occludedMask.size() * sizeof(uint32_t) + straddleCells.size() * 4 + straddleStart.size() * 4 +
@@ -229,6 +372,9 @@ Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const 
       if (c == UINT32_MAX) fail(PPRT_ERROR_INVALID_OPERATION, "cell level: a parent without a reused sample");
   }
   const int hitPacketMin = options.closestHitPacketMin;
+  // Near fields are found for every vertex at once: not for a cluster task's part of the mesh.
+  const bool nearField = options.nearField && options.level > 0 && options.vertexBegin == 0 && options.vertexEnd >= nv;
+  if (nearField) bvh.prepareNearFields(scene, std::max(1, options.threads));
 
   auto workBody = [&]() {
     RTCIntersectContext ctx;
@@ -258,6 +404,11 @@ Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const 
     for (int k = 0; k <= options.level; ++k) levels.push_back(&cellLevel(k));
     auto normalOf = [&](size_t v) { return Vec3(nrm[3 * v], nrm[3 * v + 1], nrm[3 * v + 2]); };
     Vec3 blockNormals[kBlockVertices], blockOrigins[kBlockVertices];
+    float blockNearRadius[kBlockVertices], blockNearSine[kBlockVertices];
+    for (size_t k = 0; k < kBlockVertices; ++k) {
+      blockNearRadius[k] = 0.0f;
+      blockNearSine[k] = 2.0f;
+    }
     // A row of A merges its (column, weight) pairs per column, each column's weights summed in the
     // order the pairs were made: a dense per-thread accumulator (no sort) for all but huge meshes,
     // where a stable sort of the pairs gives the same sums.
@@ -283,6 +434,11 @@ Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const 
         blockNormals[v - v0] = normalOf(v);
         blockOrigins[v - v0] = bvh.origin(v);
       }
+      if (nearField)
+        for (size_t v = v0; v < v1; ++v) {
+          blockNearRadius[v - v0] = bvh.nearRadius(v);
+          blockNearSine[v - v0] = bvh.nearSine(v);
+        }
       // 1. Per vertex, classify the cells: below the horizon (no ray), reused from the parent
       // level, or to be traced.
       for (size_t v = v0; v < v1; ++v) {
@@ -362,10 +518,19 @@ Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const 
           valid[l] = on ? -1 : 0;
           const Vec3& origin = blockOrigins[pr.vertex];
           Vec3 d = n;
+          float tnear = 0.0f;
           if (on) {
             // Most samples are well above the horizon and traced as they are.
             const Vec3& sample = cl.samples[pr.cell];
-            d = dot(sample, n) >= kSinHorizonLift ? sample : traceDirection(sample, n);
+            const double h = dot(sample, n);
+            d = h >= kSinHorizonLift ? sample : traceDirection(sample, n);
+            // In the free near field: start past it (SceneBvh::prepareNearFields). Not for a level-0 sample,
+            // so a progressive bake, which traces those at level 0 without near fields, traces
+            // every direction exactly as a one-shot bake does.
+            if ((h >= kSinHorizonLift ? h : dot(d, n)) > double(blockNearSine[pr.vertex]) && cl.sampleRank[pr.cell] != 0) {
+              tnear = blockNearRadius[pr.vertex];
+              ++blk.nearFieldRays;
+            }
           }
           dirs[l] = {d.x, d.y, d.z};
           packet.org_x[l] = float(origin.x);
@@ -374,7 +539,7 @@ Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const 
           packet.dir_x[l] = float(dirs[l].x);
           packet.dir_y[l] = float(dirs[l].y);
           packet.dir_z[l] = float(dirs[l].z);
-          packet.tnear[l] = 0.0f;
+          packet.tnear[l] = tnear;
           packet.tfar[l] = std::numeric_limits<float>::infinity();
           packet.mask[l] = 0xffffffffu;
           packet.flags[l] = 0;
@@ -414,7 +579,7 @@ Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const 
           rh.ray.dir_x = packet.dir_x[l];
           rh.ray.dir_y = packet.dir_y[l];
           rh.ray.dir_z = packet.dir_z[l];
-          rh.ray.tnear = 0.0f;
+          rh.ray.tnear = packet.tnear[l];
           rh.ray.tfar = std::numeric_limits<float>::infinity();
           rh.ray.mask = 0xffffffffu;
           rh.ray.flags = 0;
@@ -645,6 +810,7 @@ void joinBlocks(Visibility& vis, size_t nv, size_t count, const std::function<Vi
     vis.occludedRays += b.occludedRays;
     vis.backFaceHits += b.backFaceHits;
     vis.hitPacketRays += b.hitPacketRays;
+    vis.nearFieldRays += b.nearFieldRays;
     freed += b.entries.size() * sizeof(OccludedEntry) + b.A.nnz() * 8 + b.straddleCells.size() * 4 + b.mask.size() * 4;
     b = VisibilityBlock();
     // malloc keeps small freed blocks for reuse; hand them back every 16 MiB joined.
@@ -719,6 +885,7 @@ Visibility mergeVisibility(std::vector<Visibility>& parts) {
     out.occludedRays += p.occludedRays;
     out.backFaceHits += p.backFaceHits;
     out.hitPacketRays += p.hitPacketRays;
+    out.nearFieldRays += p.nearFieldRays;
     out.traceMs = std::max(out.traceMs, p.traceMs);
   }
   for (size_t i = 0; i < nv; ++i)

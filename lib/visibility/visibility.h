@@ -10,6 +10,7 @@
 #include <cstdint>
 #include <functional>
 #include <memory>
+#include <mutex>
 #include <vector>
 
 #include "scene/scene.h"
@@ -33,13 +34,24 @@ public:
   // toward the centroid of its triangles, so a vertex on a crease of unwelded geometry (a box's
   // floor-wall edge with split vertices) starts inside its own face, not on the other face's plane.
   Vec3 origin(size_t v) const { return {origins_[3 * v], origins_[3 * v + 1], origins_[3 * v + 2]}; }
+  // The near field of vertex v's rays: no triangle meets a ray from origin(v) in direction w (unit)
+  // within distance nearRadius(v) when dot(n, w) > nearSine(v), n its normal (a sine above 1: no
+  // such ray). Embree spends a large part of a ray's time in the small boxes around its origin;
+  // such a ray can start at tnear = nearRadius(v) and gets the same answer. prepareNearFields
+  // computes them for every vertex on first call (thread-safe; later calls return at once).
+  void prepareNearFields(const SceneData& scene, int threads) const;
+  float nearRadius(size_t v) const { return nearRadius_[v]; }
+  float nearSine(size_t v) const { return nearSine_[v]; }
 
 private:
+  void computeNearField(const SceneData& scene, size_t v) const;
   RTCScene scene_ = nullptr;
   std::vector<float> vertices_;  // centred, 3 per vertex plus Embree's padding
   std::vector<double> origins_;  // 3 per vertex
   Vec3 centre_;
   double offset_ = 0;
+  mutable std::vector<float> nearRadius_, nearSine_;  // per vertex, set by prepareNearFields
+  mutable std::once_flag nearFieldsOnce_;
 };
 
 // One occluded (vertex, cell) of I. prim = the hit triangle, or kBackFace when the hit surface faces
@@ -86,6 +98,12 @@ struct VisibilityOptions {
   // (bunny, levels 3-4: 2 to 8 do about equally well; 4 saves ~18% of level 4's trace). Tests set
   // 1 (nearly every packet) and 17 (none) to check that.
   int closestHitPacketMin = 4;
+  // Rays in a vertex's free near field (SceneBvh::prepareNearFields) start past it: the same
+  // answers in less time (bunny, level 3: 10-14% less trace time). Used from level 1 on (level 0's
+  // few rays do not repay finding the near fields, ~50 ms on 2 threads), over the whole mesh only
+  // (not for a cluster task's vertex range), and never for a level-0 sample, so a progressive bake
+  // traces each direction as a one-shot bake does.
+  bool nearField = true;
 };
 
 struct Visibility {
@@ -103,6 +121,7 @@ struct Visibility {
   int64_t raysTraced = 0, raysReused = 0, cellsBelowHorizon = 0, occludedRays = 0, backFaceHits = 0;
   int64_t rowsWithOcclusion = 0;
   int64_t hitPacketRays = 0;  // rays traced by a closest-hit packet query (closestHitPacketMin)
+  int64_t nearFieldRays = 0;  // rays started past their vertex's free near field (nearField)
   double traceMs = 0, mergeMs = 0;
   size_t bytes() const;
 };
@@ -117,7 +136,7 @@ struct VisibilityBlock {
   std::vector<uint32_t> mask;           // per vertex of the range, wordsPerRow words (may be left empty)
   SparseRows A;                         // rows of the range, rowPtr from 0
   int64_t raysTraced = 0, raysReused = 0, cellsBelowHorizon = 0, occludedRays = 0, backFaceHits = 0;
-  int64_t hitPacketRays = 0;
+  int64_t hitPacketRays = 0, nearFieldRays = 0;
 };
 
 // Fills vis's rows (vis.level, cells and wordsPerRow set) from `count` blocks that tile the
