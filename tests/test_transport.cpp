@@ -276,7 +276,7 @@ TEST_CASE("visibility is the same whichever Embree query each packet gets", "[tr
   VisibilityOptions o = levelOptions(2);
   Visibility parent = computeVisibility(s, bvh, o);
   o.level = 3;
-  o.closestHitPacketMin = 17;  // never
+  o.closestHitPacketMin = o.closestHitParentMin = 17;  // never
   Visibility reference = computeVisibility(s, bvh, o);
   CHECK(reference.hitPacketRays == 0);
   REQUIRE(reference.occludedRays > 1000);
@@ -290,7 +290,7 @@ TEST_CASE("visibility is the same whichever Embree query each packet gets", "[tr
     checkSameOperator(v.A, reference.A);
   };
   for (int min : {4, 1}) {
-    o.closestHitPacketMin = min;
+    o.closestHitPacketMin = o.closestHitParentMin = min;
     o.previous = nullptr;  // predicted from the previous packet
     same(computeVisibility(s, bvh, o));
     o.previous = &parent;  // predicted from the parent rays

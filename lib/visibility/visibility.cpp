@@ -371,7 +371,7 @@ Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const 
     for (uint32_t c : reusedChild)
       if (c == UINT32_MAX) fail(PPRT_ERROR_INVALID_OPERATION, "cell level: a parent without a reused sample");
   }
-  const int hitPacketMin = options.closestHitPacketMin;
+  const int hitPacketMin = prev ? options.closestHitParentMin : options.closestHitPacketMin;
   // Near fields are found for every vertex at once: not for a cluster task's part of the mesh.
   const bool nearField = options.nearField && options.level > 0 && options.vertexBegin == 0 && options.vertexEnd >= nv;
   if (nearField) bvh.prepareNearFields(scene, std::max(1, options.threads));

@@ -92,11 +92,15 @@ struct VisibilityOptions {
   // false: I's entries are counted (rowStart) but not stored, for a level whose rays nothing reuses
   // (the last level of a bake): the mask and A are all DS and IR read.
   bool keepEntries = true;
-  // A 16-ray packet with at least this many rays whose parent ray (options.previous) was blocked
-  // gets one closest-hit query instead of an occlusion query and then a closest-hit query per
-  // blocked ray. Embree answers each ray the same either way, so this changes only the time
-  // (bunny, levels 3-4: 2 to 8 do about equally well; 4 saves ~18% of level 4's trace). Tests set
-  // 1 (nearly every packet) and 17 (none) to check that.
+  // A 16-ray packet predicted to be mostly blocked gets one closest-hit query instead of an
+  // occlusion query and then a closest-hit query per blocked ray: with a parent level
+  // (options.previous), when at least closestHitParentMin of its rays had a blocked parent ray;
+  // without, when the vertex's previous packet had at least closestHitPacketMin blocked rays.
+  // Embree answers each ray the same either way, so this changes only the time (bunny: 4 saves ~18%
+  // of level 4's trace; with near fields, whose tnear helps closest-hit queries most, 2 beats 4 by
+  // 2-4% at levels 2-3 with a parent level, 4 beats 2 by ~3% at level 4 without). Tests set 1
+  // (nearly every packet) and 17 (none) to check that.
+  int closestHitParentMin = 2;
   int closestHitPacketMin = 4;
   // Rays in a vertex's free near field (SceneBvh::prepareNearFields) start past it: the same
   // answers in less time (bunny, level 3: 10-14% less trace time). Used from level 1 on (level 0's
@@ -120,7 +124,7 @@ struct Visibility {
   std::vector<uint32_t> straddleCells;
   int64_t raysTraced = 0, raysReused = 0, cellsBelowHorizon = 0, occludedRays = 0, backFaceHits = 0;
   int64_t rowsWithOcclusion = 0;
-  int64_t hitPacketRays = 0;  // rays traced by a closest-hit packet query (closestHitPacketMin)
+  int64_t hitPacketRays = 0;  // rays traced by a closest-hit packet query (closestHitParentMin/PacketMin)
   int64_t nearFieldRays = 0;  // rays started past their vertex's free near field (nearField)
   double traceMs = 0, mergeMs = 0;
   size_t bytes() const;
