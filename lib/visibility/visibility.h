@@ -44,7 +44,7 @@ public:
   float nearSine(size_t v) const { return nearSine_[v]; }
 
 private:
-  void computeNearField(const SceneData& scene, size_t v) const;
+  void computeNearField(const SceneData& scene, size_t v, const double* corners) const;
   RTCScene scene_ = nullptr;
   std::vector<float> vertices_;  // centred, 3 per vertex plus Embree's padding
   std::vector<double> origins_;  // 3 per vertex
