@@ -4,6 +4,7 @@
 #include <cstring>
 #include <future>
 #include <nlohmann/json.hpp>
+#include <sys/mman.h>
 
 #include "core/sysinfo.h"
 #include "io/pprt_file.h"
@@ -56,6 +57,27 @@ size_t roundUp(size_t n, size_t m) { return (n + m - 1) / m * m; }
 // Fixed work-group sizes: PoCL compiles a work-group function per size on first use.
 constexpr size_t kDsGroup = 64;
 constexpr size_t kRowGroup = 64;
+
+// Anonymous pages, zero until written, released on destruction (bytes 0: none).
+class ZeroPages {
+public:
+  explicit ZeroPages(size_t bytes) : bytes_(bytes) {
+    if (bytes_ == 0) return;
+    void* p = mmap(nullptr, bytes_, PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS, -1, 0);
+    if (p == MAP_FAILED) fail(PPRT_ERROR_OUT_OF_MEMORY, "cannot map " + std::to_string(bytes_ >> 20) + " MiB for IR");
+    data_ = p;
+  }
+  ~ZeroPages() {
+    if (data_) munmap(data_, bytes_);
+  }
+  ZeroPages(const ZeroPages&) = delete;
+  ZeroPages& operator=(const ZeroPages&) = delete;
+  void* data() const { return data_; }
+
+private:
+  size_t bytes_ = 0;
+  void* data_ = nullptr;
+};
 
 void zeroBuffer(cl_command_queue q, cl_mem m, size_t bytes) {
   float zero = 0.0f;
@@ -342,12 +364,25 @@ void addInterreflections(const std::shared_ptr<ClDevice>& dev, const SceneData& 
   // the same bits with a quarter of the work (kernels/ir.cl).
   const uint32_t chunkWidth = cells <= 16 ? 16u : uint32_t(kIrWidth);
   const size_t chunkBytes = size_t(channels) * nv * chunkWidth * sizeof(float);
-  ClBuffer p0(ctx, CL_MEM_READ_WRITE, chunkBytes), q1(ctx, CL_MEM_READ_WRITE, chunkBytes),
-      q2(ctx, CL_MEM_READ_WRITE, chunkBytes);
+  // The two bounce buffers must start zero (rows outside A are never written). On a CPU device they
+  // are fresh anonymous pages, zero already, which the kernels fault in on every thread (the rows
+  // only read stay on the shared zero page); a fill command writes every byte on one PoCL thread
+  // (level 1's IR: ~17 against ~24 ms).
+  ZeroPages zeros1(dev->isCpu() ? chunkBytes : 0), zeros2(dev->isCpu() ? chunkBytes : 0);
+  const cl_mem_flags zeroFlags = CL_MEM_READ_WRITE | (dev->isCpu() ? CL_MEM_USE_HOST_PTR : 0);
+  ClBuffer p0(ctx, CL_MEM_READ_WRITE, chunkBytes), q1(ctx, zeroFlags, chunkBytes, zeros1.data()),
+      q2(ctx, zeroFlags, chunkBytes, zeros2.data());
+  // Whatever way this returns, the queue is drained before the buffers and their pages go.
+  struct FinishOnExit {
+    cl_command_queue queue;
+    ~FinishOnExit() { clFinish(queue); }
+  } drain{q};
+  if (!dev->isCpu()) {
+    zeroBuffer(q, q1.mem, chunkBytes);
+    zeroBuffer(q, q2.mem, chunkBytes);
+  }
   ClBuffer energy(ctx, CL_MEM_READ_WRITE, size_t(channels) * rows * sizeof(float));
   ClBuffer rowSums(ctx, CL_MEM_READ_WRITE, size_t(channels) * nv * sizeof(float));
-  zeroBuffer(q, q1.mem, chunkBytes);
-  zeroBuffer(q, q2.mem, chunkBytes);
   std::vector<float> hostEnergy(size_t(channels) * std::max(rows, nv));
   cl_kernel kir = dev->kernel(chunkWidth == 16 ? "pprt_ir_channel_16" : "pprt_ir_channel");
   cl_kernel ksum = dev->kernel(chunkWidth == 16 ? "pprt_row_sums_16" : "pprt_row_sums");
