@@ -787,15 +787,7 @@ void joinBlocks(Visibility& vis, size_t nv, size_t count, const std::function<Vi
   if (totalNnz >= 0xffffffffull) fail(PPRT_ERROR_OUT_OF_MEMORY, "IR operator exceeds 2^32 non-zeros; use a lower level");
   vis.rowStart.assign(nv + 1, 0);
   vis.straddleStart.assign(nv + 1, 0);
-  vis.entries.reserve(totalEntries);
-  vis.straddleCells.reserve(totalStraddle);
-  if (masks) vis.occludedMask.reserve(totalMask);
-  vis.A.rowVertex.reserve(totalRows);
-  vis.A.rowPtr.reserve(totalRows + 1);
-  vis.A.cols.reserve(totalNnz);
-  vis.A.vals.reserve(totalNnz);
-  if (vis.A.rowPtr.empty()) vis.A.rowPtr.push_back(0);
-  size_t v = 0, freed = 0;
+  size_t v = 0;
   for (size_t k = 0; k < count; ++k) {
     VisibilityBlock& b = block(k);
     if (v + b.entryCount.size() > nv) fail(PPRT_ERROR_INVALID_OPERATION, "visibility blocks cover more than the vertices");
@@ -803,14 +795,6 @@ void joinBlocks(Visibility& vis, size_t nv, size_t count, const std::function<Vi
       vis.rowStart[v + 1] = vis.rowStart[v] + b.entryCount[i];
       vis.straddleStart[v + 1] = vis.straddleStart[v] + b.straddleCount[i];
     }
-    vis.entries.insert(vis.entries.end(), b.entries.begin(), b.entries.end());
-    vis.straddleCells.insert(vis.straddleCells.end(), b.straddleCells.begin(), b.straddleCells.end());
-    if (masks) vis.occludedMask.insert(vis.occludedMask.end(), b.mask.begin(), b.mask.end());
-    const uint32_t base = uint32_t(vis.A.cols.size());
-    vis.A.rowVertex.insert(vis.A.rowVertex.end(), b.A.rowVertex.begin(), b.A.rowVertex.end());
-    for (size_t r = 1; r < b.A.rowPtr.size(); ++r) vis.A.rowPtr.push_back(base + b.A.rowPtr[r]);
-    vis.A.cols.insert(vis.A.cols.end(), b.A.cols.begin(), b.A.cols.end());
-    vis.A.vals.insert(vis.A.vals.end(), b.A.vals.begin(), b.A.vals.end());
     vis.A.nnzBeforeMerge += b.A.nnzBeforeMerge;
     vis.raysTraced += b.raysTraced;
     vis.raysReused += b.raysReused;
@@ -819,18 +803,73 @@ void joinBlocks(Visibility& vis, size_t nv, size_t count, const std::function<Vi
     vis.backFaceHits += b.backFaceHits;
     vis.hitPacketRays += b.hitPacketRays;
     vis.nearFieldRays += b.nearFieldRays;
-    freed += b.entries.size() * sizeof(OccludedEntry) + b.A.nnz() * 8 + b.straddleCells.size() * 4 + b.mask.size() * 4;
-    b = VisibilityBlock();
-    // malloc keeps small freed blocks for reuse; hand them back every 16 MiB joined.
-    if (freed > (size_t(16) << 20)) {
-      releaseFreedMemory();
-      freed = 0;
-    }
   }
   for (; v < nv; ++v) {
     vis.rowStart[v + 1] = vis.rowStart[v];
     vis.straddleStart[v + 1] = vis.straddleStart[v];
   }
+  // The copies, in two halves on two threads (the join was one core's work while the other idled):
+  // I's entries, the masks and the straddle lists on one, A on the other. Each hands back what
+  // it copied as it goes (malloc keeps small freed blocks for reuse; every 16 MiB is returned).
+  auto copyEntries = [&] {
+    vis.entries.reserve(totalEntries);
+    if (masks) vis.occludedMask.reserve(totalMask);
+    vis.straddleCells.reserve(totalStraddle);
+    size_t freed = 0;
+    for (size_t k = 0; k < count; ++k) {
+      VisibilityBlock& b = block(k);
+      vis.entries.insert(vis.entries.end(), b.entries.begin(), b.entries.end());
+      if (masks) vis.occludedMask.insert(vis.occludedMask.end(), b.mask.begin(), b.mask.end());
+      vis.straddleCells.insert(vis.straddleCells.end(), b.straddleCells.begin(), b.straddleCells.end());
+      freed += b.entries.size() * sizeof(OccludedEntry) + b.mask.size() * 4 + b.straddleCells.size() * 4;
+      std::vector<OccludedEntry>().swap(b.entries);
+      std::vector<uint32_t>().swap(b.mask);
+      std::vector<uint32_t>().swap(b.straddleCells);
+      if (freed > (size_t(16) << 20)) {
+        releaseFreedMemory();
+        freed = 0;
+      }
+    }
+  };
+  auto copyRows = [&] {
+    vis.A.rowVertex.reserve(totalRows);
+    vis.A.rowPtr.reserve(totalRows + 1);
+    vis.A.cols.reserve(totalNnz);
+    vis.A.vals.reserve(totalNnz);
+    if (vis.A.rowPtr.empty()) vis.A.rowPtr.push_back(0);
+    size_t freed = 0;
+    for (size_t k = 0; k < count; ++k) {
+      VisibilityBlock& b = block(k);
+      const uint32_t base = uint32_t(vis.A.cols.size());
+      vis.A.rowVertex.insert(vis.A.rowVertex.end(), b.A.rowVertex.begin(), b.A.rowVertex.end());
+      for (size_t r = 1; r < b.A.rowPtr.size(); ++r) vis.A.rowPtr.push_back(base + b.A.rowPtr[r]);
+      vis.A.cols.insert(vis.A.cols.end(), b.A.cols.begin(), b.A.cols.end());
+      vis.A.vals.insert(vis.A.vals.end(), b.A.vals.begin(), b.A.vals.end());
+      freed += b.A.nnz() * 8;
+      b.A = SparseRows();
+      if (freed > (size_t(16) << 20)) {
+        releaseFreedMemory();
+        freed = 0;
+      }
+    }
+  };
+  std::exception_ptr rowsError;
+  std::thread rows([&] {
+    try {
+      copyRows();
+    } catch (...) {
+      rowsError = std::current_exception();
+    }
+  });
+  try {
+    copyEntries();
+  } catch (...) {
+    rows.join();
+    throw;
+  }
+  rows.join();
+  if (rowsError) std::rethrow_exception(rowsError);
+  for (size_t k = 0; k < count; ++k) block(k) = VisibilityBlock();
   releaseFreedMemory();
   vis.rowsWithOcclusion = 0;
   for (size_t i = 0; i < nv; ++i)
