@@ -421,12 +421,14 @@ Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const 
     // order the pairs were made: a dense per-thread accumulator (no sort) for all but huge meshes,
     // where a stable sort of the pairs gives the same sums.
     const bool dense = nv <= options.denseMergeMaxVertices;
-    // The row's columns are marked in a bitmap and read back in order by scanning the words between
-    // the lowest and the highest marked one: the same sorted columns as sorting them (the sort of
-    // ~190 columns per row was ~2.5% of a level-4 trace's profile).
+    // The row's columns are marked in a bitmap, and the bitmap's non-zero words in a second one, and
+    // read back in order through both: the same sorted columns as sorting them (the sort of ~190
+    // columns per row was ~2.5% of a level-4 trace's profile; scanning every word between the lowest
+    // and the highest marked one, ~290 words for ~70 columns at level 3, ~3%).
     std::vector<double> rowAcc(dense ? nv : 0, 0.0);
     std::vector<uint64_t> rowSeen(dense ? (nv + 63) / 64 : 0, 0);
-    size_t seenLo = SIZE_MAX, seenHi = 0;
+    std::vector<uint64_t> rowSeenWords(dense ? (rowSeen.size() + 63) / 64 : 0, 0);
+    size_t seenLo = SIZE_MAX, seenHi = 0;  // the lowest and highest non-zero word of rowSeenWords
     for (;;) {
       size_t b = nextBlock.fetch_add(1);
       if (b >= nblocks || cancelled.load(std::memory_order_relaxed)) return;
@@ -636,10 +638,11 @@ Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const 
             pairs.emplace_back(col, value);
             return;
           }
-          const size_t word = col >> 6;
+          const size_t word = col >> 6, top = word >> 6;
           rowSeen[word] |= uint64_t(1) << (col & 63);
-          seenLo = std::min(seenLo, word);
-          seenHi = std::max(seenHi, word);
+          rowSeenWords[top] |= uint64_t(1) << (word & 63);
+          seenLo = std::min(seenLo, top);
+          seenHi = std::max(seenHi, top);
           rowAcc[col] += value;
         };
         for (;;) {
@@ -674,14 +677,18 @@ Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const 
           blk.A.nnzBeforeMerge += rowPairs;
           blk.A.rowVertex.push_back(uint32_t(v));
           if (dense) {
-            for (size_t word = seenLo; word <= seenHi; ++word) {
-              for (uint64_t bits = rowSeen[word]; bits != 0; bits &= bits - 1) {
-                const uint32_t col = uint32_t(word * 64 + size_t(__builtin_ctzll(bits)));
-                blk.A.cols.push_back(col);
-                blk.A.vals.push_back(float(rowAcc[col]));
-                rowAcc[col] = 0.0;
+            for (size_t top = seenLo; top <= seenHi; ++top) {
+              for (uint64_t words = rowSeenWords[top]; words != 0; words &= words - 1) {
+                const size_t word = top * 64 + size_t(__builtin_ctzll(words));
+                for (uint64_t bits = rowSeen[word]; bits != 0; bits &= bits - 1) {
+                  const uint32_t col = uint32_t(word * 64 + size_t(__builtin_ctzll(bits)));
+                  blk.A.cols.push_back(col);
+                  blk.A.vals.push_back(float(rowAcc[col]));
+                  rowAcc[col] = 0.0;
+                }
+                rowSeen[word] = 0;
               }
-              rowSeen[word] = 0;
+              rowSeenWords[top] = 0;
             }
             seenLo = SIZE_MAX;
             seenHi = 0;
