@@ -33,6 +33,14 @@ int main(int argc, char** argv) {
     std::fprintf(stderr, "usage: pprt-bench-progressive MESH [--levels 4] [--bounces 2] [--csv FILE] [--only cold-off|warm-off|warm-on|again-off]\n");
     return 2;
   }
+  // The mesh is loaded here first so a bad path or file gets its message (the runs below are forked
+  // children; loading touches no OpenCL).
+  try {
+    (void)loadScene(mesh);
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "pprt-bench-progressive: %s\n", e.what());
+    return 1;
+  }
   const char* paper[] = {"456", "1407", "5566", "26496", "-", "-"};  // Table 2, V2, 17,730-vertex bunny, 12 nodes
   FILE* out = std::fopen(csv.c_str(), "w");
   if (out) std::fprintf(out, "cache,overlap,level,cells,rays_traced,rays_reused,published_ms,paper_v2_ms\n");
@@ -60,6 +68,7 @@ int main(int argc, char** argv) {
     int status = 0;
     waitpid(warm, &status, 0);
   }
+  bool failed = false;
   for (const Config& c : configs) {
     if (!only.empty() && only != std::string(c.cache) + (c.overlap ? "-on" : "-off")) continue;
     int fds[2];
@@ -73,29 +82,34 @@ int main(int argc, char** argv) {
         setenv("POCL_CACHE_DIR", cold.c_str(), 1);
         setenv("PPRT_CACHE_DIR", (cold + "/pprt").c_str(), 1);
       }
-      const bool again = std::string(c.cache) == "again";
-      auto scene = std::make_shared<SceneData>(loadScene(mesh));
-      for (float& a : scene->albedo) a = 0.8f;
-      auto dev = std::make_shared<ClDevice>(std::map<std::string, std::string>{}, nullptr);
-      BakeOptions o;
-      o.level = levels;
-      o.bounces = bounces;
-      o.progressive = true;
-      o.overlap = c.overlap;
-      if (again) {
-        runBake(dev, scene, o, BakeCallbacks{});
-        scene = std::make_shared<SceneData>(loadScene(mesh));  // the edited model
+      try {
+        const bool again = std::string(c.cache) == "again";
+        auto scene = std::make_shared<SceneData>(loadScene(mesh));
         for (float& a : scene->albedo) a = 0.8f;
+        auto dev = std::make_shared<ClDevice>(std::map<std::string, std::string>{}, nullptr);
+        BakeOptions o;
+        o.level = levels;
+        o.bounces = bounces;
+        o.progressive = true;
+        o.overlap = c.overlap;
+        if (again) {
+          runBake(dev, scene, o, BakeCallbacks{});
+          scene = std::make_shared<SceneData>(loadScene(mesh));  // the edited model
+          for (float& a : scene->albedo) a = 0.8f;
+        }
+        BakeCallbacks cb;
+        cb.onLevel = [&](const std::shared_ptr<Transport>&, const LevelReport& r) {
+          char line[256];
+          int n = std::snprintf(line, sizeof line, "%d %lld %lld %lld %.1f\n", r.level, (long long)r.cells,
+                                (long long)r.raysTraced, (long long)r.raysReused, r.publishedMs);
+          (void)!write(fds[1], line, size_t(n));
+          return true;
+        };
+        runBake(dev, scene, o, cb);
+      } catch (const std::exception& e) {
+        std::fprintf(stderr, "pprt-bench-progressive (%s, overlap %s): %s\n", c.cache, c.overlap ? "on" : "off", e.what());
+        _exit(1);
       }
-      BakeCallbacks cb;
-      cb.onLevel = [&](const std::shared_ptr<Transport>&, const LevelReport& r) {
-        char line[256];
-        int n = std::snprintf(line, sizeof line, "%d %lld %lld %lld %.1f\n", r.level, (long long)r.cells,
-                              (long long)r.raysTraced, (long long)r.raysReused, r.publishedMs);
-        (void)!write(fds[1], line, size_t(n));
-        return true;
-      };
-      runBake(dev, scene, o, cb);
       _exit(0);
     }
     close(fds[1]);
@@ -106,6 +120,7 @@ int main(int argc, char** argv) {
     close(fds[0]);
     int status = 0;
     waitpid(pid, &status, 0);
+    if (!WIFEXITED(status) || WEXITSTATUS(status) != 0) failed = true;
     int level;
     long long cells, traced, reused;
     double ms;
@@ -125,5 +140,5 @@ int main(int argc, char** argv) {
     std::fclose(out);
     std::printf("wrote %s\n", csv.c_str());
   }
-  return 0;
+  return failed ? 1 : 0;
 }

@@ -113,7 +113,8 @@ int check(const SceneData& scene, const SceneBvh& bvh, const CellLevel& cl, int 
 
 }  // namespace
 
-int main(int argc, char** argv) {
+namespace {
+int run(int argc, char** argv) {
   std::vector<std::string> args;
   bool checkOnly = false;
   for (int i = 1; i < argc; ++i) {
@@ -208,4 +209,14 @@ int main(int argc, char** argv) {
                 (long long)hits.load(), ms, double(rays) / ms / 1e3);
   }
   return 0;
+}
+}  // namespace
+
+int main(int argc, char** argv) {
+  try {
+    return run(argc, argv);
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "pprt-bench-trace: %s\n", e.what());
+    return 1;
+  }
 }
