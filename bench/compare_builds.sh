@@ -36,10 +36,13 @@ progressive() {  # progressive <build> <tag> <run>
   awk -F, -v tag="$2" -v run="$3" '$1=="warm" && $2=="off" {print tag "," run ",L" $3 "_ms," $7}' "$work/p.csv" >> "$csv"
 }
 
+baseOnly=""
+if { "$base/bench/pprt-bench-progressive" 2>&1 || true; } | grep -q -- --only; then baseOnly="--only warm-off"; fi
 for r in $(seq "$runs"); do
   bake "$base" base "$r"
   bake "$new" new "$r"
-  progressive "$base" base "$r"
+  # A base build older than pprt-bench-progressive's --only (before 3680fb1) runs every configuration.
+  progressive "$base" base "$r" "$baseOnly"
   progressive "$new" new "$r" "--only warm-off"
 done
 
