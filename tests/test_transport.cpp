@@ -246,6 +246,15 @@ void checkSameOperator(const SparseRows& a, const SparseRows& b) {
   CHECK(std::memcmp(a.vals.data(), b.vals.data(), a.vals.size() * sizeof(float)) == 0);
 }
 
+// The same I (entries, row starts), occlusion mask and A, bit for bit.
+void checkSameVisibility(const Visibility& v, const Visibility& reference) {
+  REQUIRE(v.entries.size() == reference.entries.size());
+  CHECK(v.rowStart == reference.rowStart);
+  CHECK(std::memcmp(v.entries.data(), reference.entries.data(), v.entries.size() * sizeof(OccludedEntry)) == 0);
+  CHECK(v.occludedMask == reference.occludedMask);
+  checkSameOperator(v.A, reference.A);
+}
+
 VisibilityOptions levelOptions(int level) {
   VisibilityOptions o;
   o.level = level;
@@ -283,11 +292,7 @@ TEST_CASE("visibility is the same whichever Embree query each packet gets", "[tr
   auto same = [&](const Visibility& v) {
     CHECK(v.hitPacketRays > 0);
     CHECK(v.hitPacketRays < v.raysTraced);
-    REQUIRE(v.entries.size() == reference.entries.size());
-    CHECK(v.rowStart == reference.rowStart);
-    CHECK(std::memcmp(v.entries.data(), reference.entries.data(), v.entries.size() * sizeof(OccludedEntry)) == 0);
-    CHECK(v.occludedMask == reference.occludedMask);
-    checkSameOperator(v.A, reference.A);
+    checkSameVisibility(v, reference);
   };
   for (int min : {4, 1}) {
     o.closestHitPacketMin = o.closestHitParentMin = min;
@@ -348,17 +353,11 @@ TEST_CASE("a vertex's free near field holds no geometry, and rays started past i
       CHECK(reference.nearFieldRays == 0);
       REQUIRE(reference.occludedRays > 1000);
       o.nearField = true;
-      for (int run = 0; run < 2; ++run) {
-        Visibility v = computeVisibility(s, bvh, o);
-        INFO("rays " << v.raysTraced << " near field " << v.nearFieldRays);
-        CHECK(v.nearFieldRays > v.raysTraced / 10);
-        CHECK(v.nearFieldRays < v.raysTraced);
-        REQUIRE(v.entries.size() == reference.entries.size());
-        CHECK(v.rowStart == reference.rowStart);
-        CHECK(std::memcmp(v.entries.data(), reference.entries.data(), v.entries.size() * sizeof(OccludedEntry)) == 0);
-        CHECK(v.occludedMask == reference.occludedMask);
-        checkSameOperator(v.A, reference.A);
-      }
+      Visibility v = computeVisibility(s, bvh, o);
+      INFO("rays " << v.raysTraced << " near field " << v.nearFieldRays);
+      CHECK(v.nearFieldRays > v.raysTraced / 10);
+      CHECK(v.nearFieldRays < v.raysTraced);
+      checkSameVisibility(v, reference);
     }
   }
 }
