@@ -626,7 +626,10 @@ BakeResult runBake(const std::shared_ptr<ClDevice>& dev, const std::shared_ptr<c
       addInterreflections(dev, scene, vis->A, level, o, channels, *t, rep, cb);
       // A is this level's alone (the next level reuses I's entries, not A).
       vis->A = SparseRows();
-      releaseFreedMemory();
+      // A level before the last keeps A's pages for the next level's trace, which fills them at
+      // once (returning and faulting them back cost ~7 ms by level 3; the peak comes later, at
+      // the last level, and is unchanged: 384.5 MiB either way).
+      if (level == o.level) releaseFreedMemory();
     } catch (...) {
       if (nextVis.valid()) nextVis.wait();
       throw;
