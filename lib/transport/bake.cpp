@@ -198,7 +198,8 @@ int64_t estimateBakeBytes(const SceneData& scene, const BakeOptions& o, double o
     return L;
   };
   // Embree BVH (high quality: ~160 B per triangle with build scratch), the centred vertices, the
-  // ray origins and near fields (48 B per vertex together); per ray thread, one vertex's cell results, pairs and pending list.
+  // ray origins and near fields (48 B per vertex together); per ray thread, one vertex's cell
+  // results, pairs and pending list.
   const double cellsR = double(cellCount(o.level));
   const int threads = std::max(1, o.threads > 0 ? o.threads : hardwareThreads());
   const double fixed = 160 * double(scene.triangleCount()) + 48 * nv + threads * cellsR * (16 + 4 + 24 * f) + (2 << 20);

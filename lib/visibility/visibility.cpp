@@ -192,7 +192,8 @@ void SceneBvh::prepareNearFields(const SceneData& scene, int threads) const {
         const uint32_t a = f[i], b = f[(i + 1) % 3];
         double e2 = 0;
         for (int k = 0; k < 3; ++k) {
-          const double d = double(scene.positions[3 * size_t(a) + size_t(k)]) - double(scene.positions[3 * size_t(b) + size_t(k)]);
+          const double d =
+              double(scene.positions[3 * size_t(a) + size_t(k)]) - double(scene.positions[3 * size_t(b) + size_t(k)]);
           e2 += d * d;
         }
         longest[a] = std::max(longest[a], e2);
@@ -209,7 +210,8 @@ void SceneBvh::prepareNearFields(const SceneData& scene, int threads) const {
     for (size_t t = 0; t < nt; ++t)
       for (int k = 0; k < 3; ++k) {
         const size_t c = scene.triangles[3 * t + size_t(k)];
-        for (int i = 0; i < 3; ++i) corners[9 * t + size_t(3 * k + i)] = double(scene.positions[3 * c + size_t(i)]) - centre_[i];
+        for (int i = 0; i < 3; ++i)
+          corners[9 * t + size_t(3 * k + i)] = double(scene.positions[3 * c + size_t(i)]) - centre_[i];
       }
     // In the scene's spatial order: neighbouring vertices share most of their near triangles, which
     // then stay in cache.
@@ -220,7 +222,8 @@ void SceneBvh::prepareNearFields(const SceneData& scene, int threads) const {
       for (;;) {
         const size_t i0 = next.fetch_add(256);
         if (i0 >= nv) return;
-        for (size_t i = i0; i < std::min(nv, i0 + 256); ++i) computeNearField(scene, ordered ? order[i] : i, corners.data());
+        for (size_t i = i0; i < std::min(nv, i0 + 256); ++i)
+          computeNearField(scene, ordered ? order[i] : i, corners.data());
       }
     };
     std::vector<std::thread> pool;
@@ -534,10 +537,11 @@ Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const 
             const Vec3& sample = cl.samples[pr.cell];
             const double h = dot(sample, n);
             d = h >= kSinHorizonLift ? sample : traceDirection(sample, n);
-            // In the free near field: start past it (SceneBvh::prepareNearFields). Not for a level-0 sample,
-            // so a progressive bake, which traces those at level 0 without near fields, traces
-            // every direction exactly as a one-shot bake does.
-            if ((h >= kSinHorizonLift ? h : dot(d, n)) > double(blockNearSine[pr.vertex]) && cl.sampleRank[pr.cell] != 0) {
+            // In the free near field: start past it (SceneBvh::prepareNearFields). Not for a
+            // level-0 sample, so a progressive bake, which traces those at level 0 without near
+            // fields, traces every direction exactly as a one-shot bake does.
+            const double elevation = h >= kSinHorizonLift ? h : dot(d, n);
+            if (elevation > double(blockNearSine[pr.vertex]) && cl.sampleRank[pr.cell] != 0) {
               tnear = blockNearRadius[pr.vertex];
               ++blk.nearFieldRays;
             }
