@@ -362,6 +362,39 @@ TEST_CASE("a vertex's free near field holds no geometry, and rays started past i
   }
 }
 
+TEST_CASE("each vertex's cells get the horizon class horizonClass gives them, cell by cell", "[transport][skip]") {
+  // computeVisibility classifies coarse to fine from the face planes; the straddle lists and the
+  // rays traced must be exactly those of testing every cell's corners. Axis-aligned normals (the
+  // box) put corners exactly on the horizon; the sphere's are in general position.
+  for (int inward = 0; inward < 2; ++inward) {
+    SceneData s = inward ? pprt_test::toScene(pprt_test::box(2.0, 3, /*inward=*/true), 0.5f) : sphereOnPlane(false);
+    ClDevice& dev = *testDevice();
+    SceneBvh bvh(dev.embree(), s);
+    for (int level = 0; level <= 5; ++level) {
+      VisibilityOptions o;
+      o.level = level;
+      o.threads = 2;
+      Visibility v = computeVisibility(s, bvh, o);
+      const CellLevel& cl = cellLevel(level);
+      int64_t traced = 0, below = 0;
+      for (size_t i = 0; i < s.vertexCount(); ++i) {
+        const Vec3 n(s.normals[3 * i], s.normals[3 * i + 1], s.normals[3 * i + 2]);
+        std::vector<uint32_t> straddle;
+        for (int64_t j = 0; j < cl.count; ++j) {
+          const Horizon h = horizonClass(cl, j, n);
+          if (h == Horizon::Straddles) straddle.push_back(uint32_t(j));
+          (h == Horizon::Below ? below : traced) += 1;
+        }
+        const std::vector<uint32_t> got(v.straddleCells.begin() + v.straddleStart[i],
+                                        v.straddleCells.begin() + v.straddleStart[i + 1]);
+        REQUIRE(got == straddle);
+      }
+      CHECK(v.raysTraced == traced);
+      CHECK(v.cellsBelowHorizon == below);
+    }
+  }
+}
+
 TEST_CASE("skips: horizon cells are not traced, grey is one channel, unoccluded rows get no IR", "[transport][skip]") {
   SceneData s = sphereOnPlane(false);
   BakeOptions o;

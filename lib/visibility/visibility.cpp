@@ -279,56 +279,65 @@ struct CellHit {
   Horizon side;
 };
 
-// A run of cells [begin, end) on the same side of a vertex's horizon.
-struct CellRun {
-  uint32_t begin, end;
-  Horizon side;
+// A level's cells by face coordinates, for classifyCells: the faces' directions c0 + a ca + b cb
+// (faceDirection), and each cell's lower corner (a0, b0) by its index within its face (Morton).
+struct FaceGrid {
+  Vec3 c0[6], ca[6], cb[6];
+  std::vector<float> a0, b0;
+  float side = 2.0f;  // a cell's side in face coordinates
+  explicit FaceGrid(int level) {
+    const uint32_t n = 1u << level;
+    for (int f = 0; f < 6; ++f) {
+      c0[f] = faceDirection(f, 0, 0);
+      ca[f] = faceDirection(f, 1, 0) - c0[f];
+      cb[f] = faceDirection(f, 0, 1) - c0[f];
+    }
+    a0.resize(size_t(n) * n);
+    b0.resize(size_t(n) * n);
+    for (uint32_t m = 0; m < n * n; ++m) {
+      uint32_t iu, iv;
+      mortonDecode(m, &iu, &iv);
+      a0[m] = float(-1.0 + 2.0 * double(iu) / double(n));  // dyadic: exact in float
+      b0[m] = float(-1.0 + 2.0 * double(iv) / double(n));
+    }
+    side = float(2.0 / double(n));
+  }
 };
 
-// Classifies every level-r cell against the horizon of n, in cell order, coarse to fine: a cell of
-// level k < r whose four corners are all clearly above (below) the plane has all its descendants
-// (the contiguous range of its 4^(r-k) children) above (below), since the cell is the convex cone
-// over its corners and a child corner is a normalised non-negative mix of them (its dot product is
-// at least the smallest corner's). Only cells near the horizon are refined down to level r, where
-// horizonClass decides exactly as it would cell by cell; so the result is the same, in O(horizon)
-// instead of O(cells).
-void classifyCells(const std::vector<const CellLevel*>& levels, int r, const Vec3& n, std::vector<CellRun>& runs) {
-  constexpr double kMargin = 1e-9;  // far above the rounding of the corner dot products
-  runs.clear();
-  auto emit = [&runs](uint32_t b, uint32_t e, Horizon side) {
-    if (!runs.empty() && runs.back().side == side && runs.back().end == b)
-      runs.back().end = e;
-    else
-      runs.push_back({b, e, side});
-  };
-  struct Item {
-    int k;
-    uint32_t cell;
-  };
-  Item stack[6 + 3 * (kMaxLevel + 1)];
-  int top = 0;
-  for (int c = 5; c >= 0; --c) stack[top++] = {0, uint32_t(c)};
-  while (top > 0) {
-    const Item it = stack[--top];
-    const CellLevel& L = *levels[size_t(it.k)];
-    if (it.k == r) {
-      emit(it.cell, it.cell + 1, horizonClass(L, it.cell, n));
-      continue;
+// Classifies every cell of a level against the horizon of n: cls[j] = the Horizon of cell j. Over a
+// face, n . w = alpha + beta a + gamma b for w = c0 + a ca + b cb, linear with the sign of the
+// normalised direction's dot product, so over a cell (a rectangle of the face) its extremes lie at
+// corners. A cell whose extremes clear the margin is above, below or across, decided in float,
+// branch-free, for the whole face at once (the vertex-by-vertex walk down a cell quadtree it
+// replaces was branch-bound: ~60% of the trace's own time outside Embree at level 3). A cell with a
+// corner within the margin gets horizonClass, which decides from the stored corners in double. So
+// every cell gets the class horizonClass gives it (float rounding here is ~1e-6, far below the
+// margin).
+void classifyCells(const CellLevel& cl, const FaceGrid& g, const Vec3& n, uint8_t* cls) {
+  constexpr float kMargin = 1e-5f;
+  const uint32_t perFace = uint32_t(cl.count / 6);
+  static_assert(uint8_t(Horizon::Below) == 0 && uint8_t(Horizon::Straddles) == 1 && uint8_t(Horizon::Above) == 2,
+                "classifyCells computes Horizon values arithmetically");
+  for (int f = 0; f < 6; ++f) {
+    // 0 or +-1 times n's components: exact in double, then rounded once.
+    const float alpha = float(dot(n, g.c0[f])), beta = float(dot(n, g.ca[f])), gamma = float(dot(n, g.cb[f]));
+    const float bh = beta * g.side, gh = gamma * g.side;
+    const float loOffset = std::min(0.0f, bh) + std::min(0.0f, gh), hiOffset = std::max(0.0f, bh) + std::max(0.0f, gh);
+    uint8_t* out = cls + size_t(f) * perFace;
+    const float* a0 = g.a0.data();
+    const float* b0 = g.b0.data();
+    int unsure = 0;
+    for (uint32_t m = 0; m < perFace; ++m) {
+      const float v = alpha + beta * a0[m] + gamma * b0[m];
+      const float lo = v + loOffset, hi = v + hiOffset;
+      // Below 0, across 1, above 2 (exclusive), else 3: within the margin.
+      const int c = 3 - 3 * int(hi < -kMargin) - int(lo > kMargin) - 2 * (int(lo < -kMargin) & int(hi > kMargin));
+      out[m] = uint8_t(c);
+      unsure |= int(c == 3);
     }
-    double lo = 1e300, hi = -1e300;
-    for (int k = 0; k < 4; ++k) {
-      const double d = dot(L.corners[size_t(4 * it.cell + k)], n);
-      lo = std::min(lo, d);
-      hi = std::max(hi, d);
-    }
-    const uint32_t span = 1u << (2 * (r - it.k));
-    if (lo > kMargin) {
-      emit(it.cell * span, (it.cell + 1) * span, Horizon::Above);
-    } else if (hi < -kMargin) {
-      emit(it.cell * span, (it.cell + 1) * span, Horizon::Below);
-    } else {
-      for (int q = 3; q >= 0; --q) stack[top++] = {it.k + 1, 4 * it.cell + uint32_t(q)};
-    }
+    if (unsure)
+      for (uint32_t m = 0; m < perFace; ++m)
+        if (out[m] == 3) out[m] = uint8_t(horizonClass(cl, int64_t(f) * perFace + m, n));
   }
 }
 
@@ -390,7 +399,9 @@ Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const 
   auto workBody = [&]() {
     RTCIntersectContext ctx;
     std::vector<std::pair<uint32_t, float>> pairs;
-    std::vector<CellRun> runs;
+    const FaceGrid grid(options.level);
+    std::vector<uint8_t> cls(static_cast<size_t>(cells)), parentBlocked(static_cast<size_t>(cells / 4) + 1, 0);
+    std::vector<uint32_t> straddleScratch(static_cast<size_t>(cells));
     // Per block: the rays to trace and the hits, each in (vertex, cell) order; vertex = index in the block.
     struct PendingRay {  // 8 bytes: a block's rays are written once and read once, ~28M at level 4
       uint32_t cell;
@@ -411,8 +422,6 @@ Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const 
     std::vector<PendingRay, UninitAllocator<PendingRay>> pending;
     std::vector<BlockHit> reusedHits;
     std::vector<TracedHit> tracedHits;
-    std::vector<const CellLevel*> levels;
-    for (int k = 0; k <= options.level; ++k) levels.push_back(&cellLevel(k));
     auto normalOf = [&](size_t v) { return Vec3(nrm[3 * v], nrm[3 * v + 1], nrm[3 * v + 2]); };
     Vec3 blockNormals[kBlockVertices], blockOrigins[kBlockVertices];
     float blockNearRadius[kBlockVertices], blockNearSine[kBlockVertices];
@@ -465,44 +474,54 @@ Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const 
           pe = prev->entries.data() + prev->rowStart[v];
           pend = prev->entries.data() + prev->rowStart[v + 1];
         }
-        const size_t firstStraddle = blk.straddleCells.size();
-        classifyCells(levels, options.level, n, runs);
-        size_t bound = 0;  // rays this vertex may add: its cells not skipped below the horizon
-        for (const CellRun& run : runs)
-          if (!(options.skipHorizon && run.side == Horizon::Below)) bound += run.end - run.begin;
+        classifyCells(cl, grid, n, cls.data());
+        // Every cell in order, branch-free: each is written to the pending list and the straddle
+        // list, and kept (the write pointer advanced) only when it belongs there.
         const size_t pendingBefore = pending.size();
-        pending.resize(pendingBefore + bound);
+        pending.resize(pendingBefore + size_t(cells));
         PendingRay* out = pending.data() + pendingBefore;
-        for (const CellRun& run : runs) {
-          if (run.side == Horizon::Straddles)
-            for (uint32_t j = run.begin; j < run.end; ++j) blk.straddleCells.push_back(j);
-          if (options.skipHorizon && run.side == Horizon::Below) {
-            blk.cellsBelowHorizon += int64_t(run.end - run.begin);
-            continue;
+        uint32_t straddles = 0;
+        int64_t below = 0;
+        const uint8_t traceBelow = options.skipHorizon ? 0 : 1;
+        if (!prev) {
+          for (uint32_t j = 0; j < uint32_t(cells); ++j) {
+            const uint8_t c = cls[j];
+            *out = {j, uint8_t(local), Horizon(c), 0};
+            out += (c != 0) | traceBelow;
+            straddleScratch[straddles] = j;
+            straddles += c == 1;
+            below += c == 0;
           }
-          if (!prev) {
-            for (uint32_t j = run.begin; j < run.end; ++j) *out++ = {j, uint8_t(local), run.side, 0};
-            continue;
-          }
-          // By parent: its entry in the previous level is looked up once for its (up to) 4 children.
-          for (uint32_t j = run.begin; j < run.end;) {
-            const uint32_t parent = j / 4, stop = std::min(run.end, 4 * parent + 4);
-            while (pe < pend && pe->cell < parent) ++pe;
-            const bool parentBlocked = pe < pend && pe->cell == parent;
+        } else {
+          // Per parent cell (previous level): whether its ray was blocked, from the vertex's entries.
+          for (const OccludedEntry* e = pe; e < pend; ++e) parentBlocked[e->cell] = 1;
+          for (uint32_t parent = 0; parent < uint32_t(cells / 4); ++parent) {
+            const uint8_t blocked = parentBlocked[parent];
             const uint32_t reused = reusedChild[parent];
-            for (; j < stop; ++j) {
-              if (j == reused) {
-                // The same sample, moved the same way: the parent cell's ray is this cell's ray.
-                if (parentBlocked) reusedHits.push_back({local, {j, pe->prim, pe->u, pe->v, run.side}});
-                ++blk.raysReused;
-              } else {
-                *out++ = {j, uint8_t(local), run.side, uint8_t(parentBlocked)};
+            for (uint32_t j = 4 * parent; j < 4 * parent + 4; ++j) {
+              const uint8_t c = cls[j];
+              *out = {j, uint8_t(local), Horizon(c), blocked};
+              out += ((c != 0) | traceBelow) & (j != reused);
+              straddleScratch[straddles] = j;
+              straddles += c == 1;
+              below += c == 0;
+            }
+            // The same sample, moved the same way: the parent cell's ray is this cell's ray.
+            const uint8_t c = cls[reused];
+            if (c != 0 || traceBelow) {
+              ++blk.raysReused;
+              if (blocked) {
+                while (pe->cell < parent) ++pe;
+                reusedHits.push_back({local, {reused, pe->prim, pe->u, pe->v, Horizon(c)}});
               }
             }
           }
+          for (const OccludedEntry* e = prev->entries.data() + prev->rowStart[v]; e < pend; ++e) parentBlocked[e->cell] = 0;
         }
         pending.resize(size_t(out - pending.data()));
-        blk.straddleCount[local] = uint32_t(blk.straddleCells.size() - firstStraddle);
+        if (options.skipHorizon) blk.cellsBelowHorizon += below;
+        blk.straddleCells.insert(blk.straddleCells.end(), straddleScratch.data(), straddleScratch.data() + straddles);
+        blk.straddleCount[local] = straddles;
       }
       // 2. Trace the block's rays in 16-ray occlusion packets (mostly one origin, neighbouring
       // directions; at coarse levels a packet spans several vertices, so it is still full), then a
