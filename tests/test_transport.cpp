@@ -395,6 +395,49 @@ TEST_CASE("each vertex's cells get the horizon class horizonClass gives them, ce
   }
 }
 
+TEST_CASE("IR buffers kept from a level with more rows of A give the bounces fresh buffers give", "[transport]") {
+  // A progressive bake keeps IR's chunk buffers from level to level; rows an earlier A wrote and a
+  // later one lacks must read as zero again (a later bounce gathers them through A's columns).
+  SceneData s = sphereOnPlane(true);
+  std::shared_ptr<ClDevice> dev = testDevice();
+  SceneBvh bvh(dev->embree(), s);
+  VisibilityOptions vo;
+  vo.level = 2;
+  vo.threads = 2;
+  Visibility v = computeVisibility(s, bvh, vo);
+  REQUIRE(v.A.rows() > 40);
+  BakeOptions o;
+  o.level = 2;
+  o.bounces = 3;
+  o.adaptive = false;
+  BakeCallbacks cb;
+  // keep(r): whether row r stays; every other row (many stale rows: one fill) or all but 3 (a fill per row).
+  for (int variant = 0; variant < 2; ++variant) {
+    SparseRows fewer;
+    for (size_t r = 0; r < v.A.rows(); ++r) {
+      if (variant == 0 ? r % 2 == 1 : (r == 5 || r == 17 || r == 33)) continue;
+      fewer.rowVertex.push_back(v.A.rowVertex[r]);
+      fewer.cols.insert(fewer.cols.end(), v.A.cols.begin() + v.A.rowPtr[r], v.A.cols.begin() + v.A.rowPtr[r + 1]);
+      fewer.vals.insert(fewer.vals.end(), v.A.vals.begin() + v.A.rowPtr[r], v.A.vals.begin() + v.A.rowPtr[r + 1]);
+      fewer.rowPtr.push_back(uint32_t(fewer.cols.size()));
+    }
+    LevelReport rep;
+    std::shared_ptr<Transport> fresh = shadeDirect(dev, s, v, 3, rep);
+    SparseRows a = fewer;
+    addInterreflections(dev, s, a, 2, o, 3, *fresh, rep, cb);
+    std::shared_ptr<IrBuffers> kept = newIrBuffers();
+    std::shared_ptr<Transport> first = shadeDirect(dev, s, v, 3, rep);
+    SparseRows all = v.A;
+    addInterreflections(dev, s, all, 2, o, 3, *first, rep, cb, kept.get());
+    std::shared_ptr<Transport> second = shadeDirect(dev, s, v, 3, rep);
+    a = fewer;
+    addInterreflections(dev, s, a, 2, o, 3, *second, rep, cb, kept.get());
+    const std::vector<float> want = readAll(*fresh), got = readAll(*second), full = readAll(*first);
+    REQUIRE(want != full);  // the dropped rows matter
+    REQUIRE(got == want);
+  }
+}
+
 TEST_CASE("skips: horizon cells are not traced, grey is one channel, unoccluded rows get no IR", "[transport][skip]") {
   SceneData s = sphereOnPlane(false);
   BakeOptions o;

@@ -79,12 +79,67 @@ private:
   void* data_ = nullptr;
 };
 
-void zeroBuffer(cl_command_queue q, cl_mem m, size_t bytes) {
+void zeroBuffer(cl_command_queue q, cl_mem m, size_t bytes, size_t offset = 0) {
   float zero = 0.0f;
-  checkCL(clEnqueueFillBuffer(q, m, &zero, sizeof zero, 0, bytes, 0, nullptr, nullptr), "clEnqueueFillBuffer");
+  checkCL(clEnqueueFillBuffer(q, m, &zero, sizeof zero, offset, bytes, 0, nullptr, nullptr), "clEnqueueFillBuffer");
 }
 
 }  // namespace
+
+// IR's chunk buffers: P0 (a chunk of T0) and the two bounce buffers, which must be zero outside the
+// rows of A (rows only read). Kept by a progressive bake from level to level, they are used again
+// in place of fresh pages, which cost ~2.5 us each to fault in here (~27 MiB per level of the
+// bunny); a later level zeroes only the rows an earlier A wrote and its A does not.
+struct IrBuffers {
+  size_t bytes = 0;
+  std::unique_ptr<ZeroPages> zeros1, zeros2;
+  std::unique_ptr<ClBuffer> p0, q1, q2;
+  std::vector<uint8_t> written;  // per slot: the bounce buffers may hold values there
+
+  void prepare(cl_context ctx, cl_command_queue q, bool cpu, size_t chunkBytes, uint32_t channels, uint32_t slots,
+               uint32_t width, const std::vector<uint32_t>& rowSlot) {
+    std::vector<uint8_t> rows(slots, 0);
+    for (uint32_t slot : rowSlot) rows[slot] = 1;
+    if (chunkBytes != bytes || written.size() != slots) {
+      // On a CPU device, fresh anonymous pages are zero already and the kernels fault them in on
+      // every thread (the rows only read stay on the shared zero page); a fill command would write
+      // every byte on one PoCL thread (level 1's IR: ~17 against ~24 ms).
+      q1.reset();
+      q2.reset();
+      p0.reset();
+      zeros1.reset(new ZeroPages(cpu ? chunkBytes : 0));
+      zeros2.reset(new ZeroPages(cpu ? chunkBytes : 0));
+      const cl_mem_flags zeroFlags = CL_MEM_READ_WRITE | (cpu ? CL_MEM_USE_HOST_PTR : 0);
+      p0.reset(new ClBuffer(ctx, CL_MEM_READ_WRITE, chunkBytes));
+      q1.reset(new ClBuffer(ctx, zeroFlags, chunkBytes, zeros1->data()));
+      q2.reset(new ClBuffer(ctx, zeroFlags, chunkBytes, zeros2->data()));
+      if (!cpu) {
+        zeroBuffer(q, q1->mem, chunkBytes);
+        zeroBuffer(q, q2->mem, chunkBytes);
+      }
+      bytes = chunkBytes;
+    } else {
+      std::vector<uint32_t> stale;
+      for (uint32_t slot = 0; slot < slots; ++slot)
+        if (written[slot] && !rows[slot]) stale.push_back(slot);
+      const size_t rowBytes = size_t(width) * sizeof(float);
+      if (stale.size() > slots / 8) {  // many: one fill of everything beats a command per row
+        zeroBuffer(q, q1->mem, chunkBytes);
+        zeroBuffer(q, q2->mem, chunkBytes);
+      } else {
+        for (uint32_t slot : stale)
+          for (uint32_t ch = 0; ch < channels; ++ch) {
+            const size_t offset = (size_t(ch) * slots + slot) * rowBytes;
+            zeroBuffer(q, q1->mem, rowBytes, offset);
+            zeroBuffer(q, q2->mem, rowBytes, offset);
+          }
+      }
+    }
+    written = std::move(rows);
+  }
+};
+
+std::shared_ptr<IrBuffers> newIrBuffers() { return std::make_shared<IrBuffers>(); }
 
 Transport::Transport(std::shared_ptr<ClDevice> dev, uint32_t v, uint32_t lvl, uint32_t ch)
     : device(std::move(dev)), vertices(v), cells(uint32_t(cellCount(int(lvl)))), level(lvl), channels(ch) {
@@ -303,7 +358,7 @@ std::shared_ptr<Transport> shadeDirect(const std::shared_ptr<ClDevice>& dev, con
 
 void addInterreflections(const std::shared_ptr<ClDevice>& dev, const SceneData& scene, SparseRows& visA, int level,
                          const BakeOptions& o, uint32_t channels, Transport& transport, LevelReport& rep,
-                         const BakeCallbacks& cb) {
+                         const BakeCallbacks& cb, IrBuffers* reuse) {
   const uint32_t nv = uint32_t(scene.vertexCount());
   const uint32_t cells = transport.cells;
   Transport* t = &transport;
@@ -365,23 +420,17 @@ void addInterreflections(const std::shared_ptr<ClDevice>& dev, const SceneData& 
   // the same bits with a quarter of the work (kernels/ir.cl).
   const uint32_t chunkWidth = cells <= 16 ? 16u : uint32_t(kIrWidth);
   const size_t chunkBytes = size_t(channels) * nv * chunkWidth * sizeof(float);
-  // The two bounce buffers must start zero (rows outside A are never written). On a CPU device they
-  // are fresh anonymous pages, zero already, which the kernels fault in on every thread (the rows
-  // only read stay on the shared zero page); a fill command writes every byte on one PoCL thread
-  // (level 1's IR: ~17 against ~24 ms).
-  ZeroPages zeros1(dev->isCpu() ? chunkBytes : 0), zeros2(dev->isCpu() ? chunkBytes : 0);
-  const cl_mem_flags zeroFlags = CL_MEM_READ_WRITE | (dev->isCpu() ? CL_MEM_USE_HOST_PTR : 0);
-  ClBuffer p0(ctx, CL_MEM_READ_WRITE, chunkBytes), q1(ctx, zeroFlags, chunkBytes, zeros1.data()),
-      q2(ctx, zeroFlags, chunkBytes, zeros2.data());
+  // The two bounce buffers must start zero outside A's rows (never written there): the caller's,
+  // kept from an earlier level, or this call's own.
+  IrBuffers own;
+  IrBuffers& buffers = reuse ? *reuse : own;
   // Whatever way this returns, the queue is drained before the buffers and their pages go.
   struct FinishOnExit {
     cl_command_queue queue;
     ~FinishOnExit() { clFinish(queue); }
   } drain{q};
-  if (!dev->isCpu()) {
-    zeroBuffer(q, q1.mem, chunkBytes);
-    zeroBuffer(q, q2.mem, chunkBytes);
-  }
+  buffers.prepare(ctx, q, dev->isCpu(), chunkBytes, channels, nv, chunkWidth, rowSlot);
+  ClBuffer &p0 = *buffers.p0, &q1 = *buffers.q1, &q2 = *buffers.q2;
   ClBuffer energy(ctx, CL_MEM_READ_WRITE, size_t(channels) * rows * sizeof(float));
   ClBuffer rowSums(ctx, CL_MEM_READ_WRITE, size_t(channels) * nv * sizeof(float));
   std::vector<float> hostEnergy(size_t(channels) * std::max(rows, nv));
@@ -551,6 +600,11 @@ BakeResult runBake(const std::shared_ptr<ClDevice>& dev, const std::shared_ptr<c
     // back (trace 107 -> 141 ms; level 2 breaks even, 3 and 4 gain 6-10%); a progressive bake finds
     // them at level 1 for levels 1 to R.
     vo.nearField = o.progressive || level >= 2;
+    // Levels before the last keep their freed memory with the allocator for the next level, which
+    // reuses it at once (faulting pages back in cost ~25 ms by level 3); the last level, where the
+    // peak comes, starts by handing back what they left and releases as it goes.
+    vo.releaseMemory = !o.progressive || level == o.level;
+    if (o.progressive && level == o.level && level > 0) releaseFreedMemory();
     if (cb.live) {
       cb.live->raysTraced = 0;
       vo.raysTraced = &cb.live->raysTraced;
@@ -581,6 +635,7 @@ BakeResult runBake(const std::shared_ptr<ClDevice>& dev, const std::shared_ptr<c
   }
   std::future<std::shared_ptr<Visibility>> nextVis;
   std::future<void> checkpointWrite;
+  std::shared_ptr<IrBuffers> irBuffers = o.progressive ? newIrBuffers() : nullptr;
   for (int level = first; level <= o.level; ++level) {
     std::shared_ptr<Visibility> previous = vis;
     if (nextVis.valid()) {
@@ -623,10 +678,12 @@ BakeResult runBake(const std::shared_ptr<ClDevice>& dev, const std::shared_ptr<c
       std::vector<uint32_t>().swap(vis->occludedMask);
       std::vector<uint32_t>().swap(vis->straddleCells);
       std::vector<uint32_t>().swap(vis->straddleStart);
-      releaseFreedMemory();
-      addInterreflections(dev, scene, vis->A, level, o, channels, *t, rep, cb);
+      if (level == o.level) releaseFreedMemory();
+      addInterreflections(dev, scene, vis->A, level, o, channels, *t, rep, cb, irBuffers.get());
       // A is this level's alone (the next level reuses I's entries, not A).
       vis->A = SparseRows();
+      // The last level, where the peak comes, allocates its own (as a one-shot bake does).
+      if (level + 1 >= o.level) irBuffers.reset();
       // A level before the last keeps A's pages for the next level's trace, which fills them at
       // once (returning and faulting them back cost ~7 ms by level 3; the peak comes later, at
       // the last level, and is unchanged: 384.5 MiB either way).

@@ -109,10 +109,13 @@ std::shared_ptr<Transport> shadeVisibility(const std::shared_ptr<ClDevice>& devi
 std::shared_ptr<Transport> shadeDirect(const std::shared_ptr<ClDevice>& device, const SceneData& scene,
                                        const struct Visibility& vis, uint32_t channels, LevelReport& report);
 // A's columns are renamed in place (to the chunk slots of scene.spatialOrder): the caller passes a
-// copy, or an A it is done with.
+// copy, or an A it is done with. reuse: IR's chunk buffers kept from an earlier call of the same
+// scene and device (runBake's levels), or null for buffers of this call's own.
+struct IrBuffers;
+std::shared_ptr<IrBuffers> newIrBuffers();
 void addInterreflections(const std::shared_ptr<ClDevice>& device, const SceneData& scene, struct SparseRows& A,
                          int level, const BakeOptions& options, uint32_t channels, Transport& transport,
-                         LevelReport& report, const BakeCallbacks& callbacks);
+                         LevelReport& report, const BakeCallbacks& callbacks, IrBuffers* reuse = nullptr);
 
 BakeResult runBake(const std::shared_ptr<ClDevice>& device, const std::shared_ptr<const SceneData>& scene,
                    const BakeOptions& options, const BakeCallbacks& callbacks);

@@ -795,14 +795,15 @@ Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const 
 
   // Join the blocks in vertex order.
   Timer mergeTimer;
-  joinBlocks(vis, nv, blocks.size(), [&blocks](size_t i) -> VisibilityBlock& { return blocks[i]; });
+  joinBlocks(vis, nv, blocks.size(), [&blocks](size_t i) -> VisibilityBlock& { return blocks[i]; }, options.releaseMemory);
   blocks.clear();
   blocks.shrink_to_fit();
   vis.mergeMs = mergeTimer.ms();
   return vis;
 }
 
-void joinBlocks(Visibility& vis, size_t nv, size_t count, const std::function<VisibilityBlock&(size_t)>& block) {
+void joinBlocks(Visibility& vis, size_t nv, size_t count, const std::function<VisibilityBlock&(size_t)>& block,
+                bool releaseMemory) {
   size_t totalEntries = 0, totalRows = 0, totalNnz = 0, totalStraddle = 0, totalMask = 0;
   bool masks = count > 0;
   for (size_t i = 0; i < count; ++i) {
@@ -855,7 +856,7 @@ void joinBlocks(Visibility& vis, size_t nv, size_t count, const std::function<Vi
       std::vector<OccludedEntry>().swap(b.entries);
       std::vector<uint32_t>().swap(b.mask);
       std::vector<uint32_t>().swap(b.straddleCells);
-      if (freed > (size_t(16) << 20)) {
+      if (releaseMemory && freed > (size_t(16) << 20)) {
         releaseFreedMemory();
         freed = 0;
       }
@@ -877,7 +878,7 @@ void joinBlocks(Visibility& vis, size_t nv, size_t count, const std::function<Vi
       vis.A.vals.insert(vis.A.vals.end(), b.A.vals.begin(), b.A.vals.end());
       freed += b.A.nnz() * 8;
       b.A = SparseRows();
-      if (freed > (size_t(16) << 20)) {
+      if (releaseMemory && freed > (size_t(16) << 20)) {
         releaseFreedMemory();
         freed = 0;
       }
@@ -900,7 +901,7 @@ void joinBlocks(Visibility& vis, size_t nv, size_t count, const std::function<Vi
   rows.join();
   if (rowsError) std::rethrow_exception(rowsError);
   for (size_t k = 0; k < count; ++k) block(k) = VisibilityBlock();
-  releaseFreedMemory();
+  if (releaseMemory) releaseFreedMemory();
   vis.rowsWithOcclusion = 0;
   for (size_t i = 0; i < nv; ++i)
     if (vis.rowStart[i + 1] > vis.rowStart[i]) ++vis.rowsWithOcclusion;

@@ -108,6 +108,10 @@ struct VisibilityOptions {
   // (not for a cluster task's vertex range), and never for a level-0 sample, so a progressive bake
   // traces each direction as a one-shot bake does.
   bool nearField = true;
+  // The join hands the blocks' freed memory back to the system as it goes (keeping the peak low).
+  // A progressive bake turns that off for a level before its last: the next level reuses the
+  // pages at once, and returning and faulting them back in cost ~25 ms by level 3.
+  bool releaseMemory = true;
 };
 
 struct Visibility {
@@ -148,7 +152,9 @@ struct VisibilityBlock {
 // freed memory handed back to the system as the join goes, so the blocks and the whole never
 // coexist in full. Masks are copied only if the blocks carry them (a caller that fills
 // vis.occludedMask itself leaves them empty). Throws OUT_OF_MEMORY past 2^32 non-zeros.
-void joinBlocks(Visibility& vis, size_t vertices, size_t count, const std::function<VisibilityBlock&(size_t)>& block);
+// releaseMemory false: the freed memory stays with the allocator (VisibilityOptions::releaseMemory).
+void joinBlocks(Visibility& vis, size_t vertices, size_t count, const std::function<VisibilityBlock&(size_t)>& block,
+                bool releaseMemory = true);
 
 
 Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const VisibilityOptions& options);
