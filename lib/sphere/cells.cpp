@@ -190,6 +190,38 @@ std::unique_ptr<CellLevel> buildLevel(int level) {
   return cl;
 }
 
+// atan(x) for x >= 0: Cephes' atan (the range cut at tan(3 pi/8) and 0.66, a degree 4/5 rational
+// in x^2), within ~2.2e-16 relative of glibc's; ~2.5x its throughput here, and clippedCosine, run
+// for every blocked ray across the horizon, spent more time in atan2 than in the rest of it.
+double atanNonNegative(double x) {
+  constexpr double kP[] = {-8.750608600031904122785e-1, -1.615753718733365076637e1, -7.500855792314704667340e1,
+                           -1.228866684490136173410e2, -6.485021904942025371773e1};
+  constexpr double kQ[] = {2.485846490142306297962e1, 1.650270098316988542046e2, 4.328810604912902668951e2,
+                           4.853903996359136964868e2, 1.945506571482613964425e2};
+  constexpr double kTan3PiOver8 = 2.41421356237309504880, kMoreBits = 6.123233995736765886130e-17;
+  double base = 0.0, extra = 0.0;
+  if (x > kTan3PiOver8) {
+    base = 0.5 * kPi;
+    extra = kMoreBits;
+    x = -1.0 / x;
+  } else if (x > 0.66) {
+    base = 0.25 * kPi;
+    extra = 0.5 * kMoreBits;
+    x = (x - 1.0) / (x + 1.0);
+  }
+  const double z = x * x;
+  const double p = (((kP[0] * z + kP[1]) * z + kP[2]) * z + kP[3]) * z + kP[4];
+  const double q = ((((z + kQ[0]) * z + kQ[1]) * z + kQ[2]) * z + kQ[3]) * z + kQ[4];
+  return base + (x * (z * p / q) + x + extra);
+}
+
+// atan2(y, x) for y >= 0 (an edge's angle, in [0, pi]).
+double edgeAngle(double y, double x) {
+  if (x > 0) return atanNonNegative(y / x);
+  if (x < 0) return kPi - atanNonNegative(y / -x);
+  return x == 0 ? (y > 0 ? 0.5 * kPi : 0.0) : x + y;  // x NaN: NaN
+}
+
 }  // namespace
 
 uint32_t mortonEncode(uint32_t iu, uint32_t iv) { return spreadBits(iu) | (spreadBits(iv) << 1); }
@@ -260,14 +292,14 @@ double clippedCosine(const CellLevel& cells, int64_t cell, const Vec3& normal) {
       sum += E.angle * dot(E.normal, normal);
     } else if (!a.crossing && b.crossing && b.edge == a.edge) {
       const CellLevel::Edge& E = e[a.edge];  // from a corner to the crossing on its edge
-      sum += std::atan2(b.t * E.sine, (1 - b.t) + b.t * E.cosine) * dot(E.normal, normal);
+      sum += edgeAngle(b.t * E.sine, (1 - b.t) + b.t * E.cosine) * dot(E.normal, normal);
     } else if (a.crossing && !b.crossing && b.edge == ((a.edge + 1) & 3)) {
       const CellLevel::Edge& E = e[a.edge];  // from a crossing to its edge's end corner
-      sum += std::atan2((1 - a.t) * E.sine, a.t + (1 - a.t) * E.cosine) * dot(E.normal, normal);
+      sum += edgeAngle((1 - a.t) * E.sine, a.t + (1 - a.t) * E.cosine) * dot(E.normal, normal);
     } else {
       const Vec3 w = cross(a.p, b.p - a.p);  // = a x b along the horizon, accurate when short
       const double s = length(w);
-      if (s > 0) sum += std::atan2(s, dot(a.p, b.p)) * dot(w, normal) / s;
+      if (s > 0) sum += edgeAngle(s, dot(a.p, b.p)) * dot(w, normal) / s;
     }
   }
   return 0.5 * std::fabs(sum);

@@ -330,7 +330,7 @@ std::shared_ptr<Transport> shadeDirect(const std::shared_ptr<ClDevice>& dev, con
     for (uint32_t k = 0; k < 3; ++k) planarW[size_t(k) * cellsPadded + j] = cl.vectorIrradianceF[3 * size_t(j) + k];
   cl_mem vectorIrradiance = inputBuffer(ctx, planarW, bVector);
   cl_mem mask = inputBuffer(ctx, vis.occludedMask, bMask);
-  cl_mem straddleCells = inputBuffer(ctx, vis.straddleCells, bStraddleCells);
+  cl_mem straddleCells = nullptr;
   cl_kernel kds = dev->kernel("pprt_ds");
   setArgs(kds, 0, t->buffer, cells, nv, channels, normals, albedo, vectorIrradiance, cellsPadded, mask, vis.wordsPerRow);
   // One shape for every level: 64 vertices x one 16-cell group per work-group (PoCL compiles one
@@ -339,14 +339,25 @@ std::shared_ptr<Transport> shadeDirect(const std::shared_ptr<ClDevice>& dev, con
   size_t local[2] = {1, kDsGroup};
   if (nv > 0) checkCL(clEnqueueNDRangeKernel(q, kds, 2, nullptr, global, local, 0, nullptr, nullptr), "pprt_ds");
   // The in-order queue runs this after pprt_ds, so its exact values overwrite the dot products.
-  // Over the flat list of straddling (vertex, cell) entries, 16 per work-item.
+  // Over the flat list of straddling (vertex, cell) entries, 16 per work-item; only the open ones:
+  // pprt_ds wrote a blocked cell's zero already (bunny, level 3: 28% of the entries skipped).
   cl_kernel kh = dev->kernel("pprt_ds_horizon");
-  const uint32_t entries = uint32_t(vis.straddleCells.size());
-  std::vector<uint32_t> entryVertex(entries);
-  for (uint32_t v = 0; v < nv; ++v)
-    for (uint32_t e = vis.straddleStart[v]; e < vis.straddleStart[v + 1]; ++e) entryVertex[e] = v;
+  std::vector<uint32_t> entryVertex, entryCell;
+  entryVertex.reserve(vis.straddleCells.size());
+  entryCell.reserve(vis.straddleCells.size());
+  for (uint32_t v = 0; v < nv; ++v) {
+    const uint32_t* mask = vis.occludedMask.data() + size_t(v) * vis.wordsPerRow;
+    for (uint32_t e = vis.straddleStart[v]; e < vis.straddleStart[v + 1]; ++e) {
+      const uint32_t j = vis.straddleCells[e];
+      if ((mask[j >> 5] >> (j & 31)) & 1u) continue;
+      entryVertex.push_back(v);
+      entryCell.push_back(j);
+    }
+  }
+  const uint32_t entries = uint32_t(entryCell.size());
   ClBuffer bEntryVertex;
   cl_mem straddleVertex = inputBuffer(ctx, entryVertex, bEntryVertex);
+  straddleCells = inputBuffer(ctx, entryCell, bStraddleCells);
   setArgs(kh, 0, t->buffer, cells, nv, channels, normals, albedo, corners, mask, vis.wordsPerRow, entries,
           straddleVertex, straddleCells);
   size_t gh = roundUp(std::max<uint32_t>((entries + 15) / 16, 1), kRowGroup), lh = kRowGroup;
