@@ -406,9 +406,10 @@ Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const 
     struct PendingRay {  // 8 bytes: a block's rays are written once and read once, ~28M at level 4
       uint32_t cell;
       uint8_t vertex;  // < kBlockVertices
-      Horizon side;
+      uint8_t side;    // a Horizon
       uint8_t parentBlocked;  // the parent cell's ray (previous level) was blocked: this one likely is
     };
+    static_assert(sizeof(PendingRay) == 8, "PendingRay is 8 bytes");
     static_assert(kBlockVertices <= 256, "PendingRay::vertex is one byte");
     struct BlockHit {
       uint32_t vertex;
@@ -422,6 +423,21 @@ Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const 
     std::vector<PendingRay, UninitAllocator<PendingRay>> pending;
     std::vector<BlockHit> reusedHits;
     std::vector<TracedHit> tracedHits;
+    // One packet for all of this thread's queries: the fields Embree only reads and that never
+    // change are set once (Embree writes tfar and, for a closest-hit query, the hit).
+    alignas(64) int valid[16];
+    alignas(64) RTCRayHit16 hitPacket;
+    RTCRay16& packet = hitPacket.ray;
+    for (int l = 0; l < 16; ++l) {
+      packet.mask[l] = 0xffffffffu;
+      packet.flags[l] = 0;
+      packet.time[l] = 0.0f;
+      packet.id[l] = 0;
+    }
+    struct {
+      double x, y, z;
+    } dirs[16];  // each packet's ray directions in double, for the back-face test of its hits
+    float blockOriginsF[kBlockVertices][3];
     auto normalOf = [&](size_t v) { return Vec3(nrm[3 * v], nrm[3 * v + 1], nrm[3 * v + 2]); };
     Vec3 blockNormals[kBlockVertices], blockOrigins[kBlockVertices];
     float blockNearRadius[kBlockVertices], blockNearSine[kBlockVertices];
@@ -486,7 +502,7 @@ Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const 
         if (!prev) {
           for (uint32_t j = 0; j < uint32_t(cells); ++j) {
             const uint8_t c = cls[j];
-            *out = {j, uint8_t(local), Horizon(c), 0};
+            *out = {j, uint8_t(local), c, 0};
             out += (c != 0) | traceBelow;
             straddleScratch[straddles] = j;
             straddles += c == 1;
@@ -500,7 +516,7 @@ Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const 
             const uint32_t reused = reusedChild[parent];
             for (uint32_t j = 4 * parent; j < 4 * parent + 4; ++j) {
               const uint8_t c = cls[j];
-              *out = {j, uint8_t(local), Horizon(c), blocked};
+              *out = {j, uint8_t(local), c, blocked};
               out += ((c != 0) | traceBelow) & (j != reused);
               straddleScratch[straddles] = j;
               straddles += c == 1;
@@ -534,51 +550,49 @@ Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const 
       blk.raysTraced += int64_t(pending.size());
       int lastBlocked = 0;  // blocked rays of the previous packet, if it started at the same vertex
       uint32_t lastVertex = ~0u;
+      for (size_t k = 0; k < v1 - v0; ++k)
+        for (int c = 0; c < 3; ++c) blockOriginsF[k][c] = float(blockOrigins[k][c]);
       for (size_t i = 0; i < pending.size(); i += 16) {
-        alignas(64) int valid[16];
-        alignas(64) RTCRayHit16 hitPacket;
-        RTCRay16& packet = hitPacket.ray;
         int predictedBlocked = prev || pending[i].vertex != lastVertex ? 0 : lastBlocked;
         lastVertex = pending[i].vertex;
-        struct {
-          double x, y, z;
-        } dirs[16];  // left uninitialised: filled below (a Vec3 array would be zeroed per packet)
-        for (int l = 0; l < 16; ++l) {
-          const bool on = i + size_t(l) < pending.size();
-          const PendingRay& pr = pending[on ? i + size_t(l) : i];
+        const int lanes = int(std::min<size_t>(16, pending.size() - i));
+        for (int l = 0; l < lanes; ++l) {
+          const PendingRay& pr = pending[i + size_t(l)];
           const Vec3& n = blockNormals[pr.vertex];
-          valid[l] = on ? -1 : 0;
-          const Vec3& origin = blockOrigins[pr.vertex];
-          Vec3 d = n;
+          // Most samples are well above the horizon and traced as they are.
+          const Vec3& sample = cl.samples[pr.cell];
+          const double h = dot(sample, n);
+          const bool lifted = h < kSinHorizonLift;
+          const Vec3 d = lifted ? traceDirection(sample, n) : sample;
+          // In the free near field: start past it (SceneBvh::prepareNearFields). Not for a level-0
+          // sample, so a progressive bake, which traces those at level 0 without near fields,
+          // traces every direction exactly as a one-shot bake does.
+          const double elevation = lifted ? dot(d, n) : h;
           float tnear = 0.0f;
-          if (on) {
-            // Most samples are well above the horizon and traced as they are.
-            const Vec3& sample = cl.samples[pr.cell];
-            const double h = dot(sample, n);
-            d = h >= kSinHorizonLift ? sample : traceDirection(sample, n);
-            // In the free near field: start past it (SceneBvh::prepareNearFields). Not for a
-            // level-0 sample, so a progressive bake, which traces those at level 0 without near
-            // fields, traces every direction exactly as a one-shot bake does.
-            const double elevation = h >= kSinHorizonLift ? h : dot(d, n);
-            if (elevation > double(blockNearSine[pr.vertex]) && cl.sampleRank[pr.cell] != 0) {
-              tnear = blockNearRadius[pr.vertex];
-              ++blk.nearFieldRays;
-            }
+          if (elevation > double(blockNearSine[pr.vertex]) && cl.sampleRank[pr.cell] != 0) {
+            tnear = blockNearRadius[pr.vertex];
+            ++blk.nearFieldRays;
           }
           dirs[l] = {d.x, d.y, d.z};
-          packet.org_x[l] = float(origin.x);
-          packet.org_y[l] = float(origin.y);
-          packet.org_z[l] = float(origin.z);
-          packet.dir_x[l] = float(dirs[l].x);
-          packet.dir_y[l] = float(dirs[l].y);
-          packet.dir_z[l] = float(dirs[l].z);
+          valid[l] = -1;
+          const float* origin = blockOriginsF[pr.vertex];
+          packet.org_x[l] = origin[0];
+          packet.org_y[l] = origin[1];
+          packet.org_z[l] = origin[2];
+          packet.dir_x[l] = float(d.x);
+          packet.dir_y[l] = float(d.y);
+          packet.dir_z[l] = float(d.z);
           packet.tnear[l] = tnear;
           packet.tfar[l] = std::numeric_limits<float>::infinity();
-          packet.mask[l] = 0xffffffffu;
-          packet.flags[l] = 0;
-          packet.time[l] = 0.0f;
-          packet.id[l] = 0;
-          predictedBlocked += on ? pr.parentBlocked : 0;
+          predictedBlocked += pr.parentBlocked;
+        }
+        for (int l = lanes; l < 16; ++l) {  // a partial last packet: idle lanes, any finite ray
+          valid[l] = 0;
+          packet.org_x[l] = packet.org_y[l] = packet.org_z[l] = 0.0f;
+          packet.dir_x[l] = packet.dir_y[l] = 0.0f;
+          packet.dir_z[l] = 1.0f;
+          packet.tnear[l] = 0.0f;
+          packet.tfar[l] = std::numeric_limits<float>::infinity();
         }
         rtcInitIntersectContext(&ctx);
         lastBlocked = 0;
@@ -593,7 +607,7 @@ Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const 
             if (!valid[l] || hitPacket.hit.geomID[l] == RTC_INVALID_GEOMETRY_ID) continue;
             ++lastBlocked;
             const PendingRay& pr = pending[i + size_t(l)];
-            tracedHits.push_back({{pr.vertex, {pr.cell, hitPacket.hit.primID[l], hitPacket.hit.u[l], hitPacket.hit.v[l], pr.side}},
+            tracedHits.push_back({{pr.vertex, {pr.cell, hitPacket.hit.primID[l], hitPacket.hit.u[l], hitPacket.hit.v[l], Horizon(pr.side)}},
                                   dirs[l].x,
                                   dirs[l].y,
                                   dirs[l].z,
@@ -623,7 +637,7 @@ Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const 
           rtcIntersect1(bvh.handle(), &ctx, &rh);
           if (rh.hit.geomID == RTC_INVALID_GEOMETRY_ID) continue;  // grazing disagreement: treat as open
           const PendingRay& pr = pending[i + size_t(l)];
-          tracedHits.push_back({{pr.vertex, {pr.cell, rh.hit.primID, rh.hit.u, rh.hit.v, pr.side}},
+          tracedHits.push_back({{pr.vertex, {pr.cell, rh.hit.primID, rh.hit.u, rh.hit.v, Horizon(pr.side)}},
                                 dirs[l].x,
                                 dirs[l].y,
                                 dirs[l].z,
