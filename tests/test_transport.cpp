@@ -301,6 +301,16 @@ TEST_CASE("visibility is the same whichever Embree query each packet gets", "[tr
     o.previous = &parent;  // predicted from the parent rays
     same(computeVisibility(s, bvh, o));
   }
+  // Level 0: every packet closest-hit unless told never.
+  VisibilityOptions o0 = levelOptions(0);
+  o0.closestHitPacketMin = o0.closestHitParentMin = 17;
+  Visibility reference0 = computeVisibility(s, bvh, o0);
+  CHECK(reference0.hitPacketRays == 0);
+  REQUIRE(reference0.occludedRays > 10);
+  o0.closestHitPacketMin = o0.closestHitParentMin = 4;
+  Visibility all0 = computeVisibility(s, bvh, o0);
+  CHECK(all0.hitPacketRays == all0.raysTraced);
+  checkSameVisibility(all0, reference0);
 }
 
 TEST_CASE("a vertex's free near field holds no geometry, and rays started past it get the same answers", "[transport]") {

@@ -553,7 +553,7 @@ Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const 
       for (size_t k = 0; k < v1 - v0; ++k)
         for (int c = 0; c < 3; ++c) blockOriginsF[k][c] = float(blockOrigins[k][c]);
       for (size_t i = 0; i < pending.size(); i += 16) {
-        int predictedBlocked = prev || pending[i].vertex != lastVertex ? 0 : lastBlocked;
+        int predictedBlocked = options.level == 0 && !prev ? 16 : prev || pending[i].vertex != lastVertex ? 0 : lastBlocked;
         lastVertex = pending[i].vertex;
         const int lanes = int(std::min<size_t>(16, pending.size() - i));
         for (int l = 0; l < lanes; ++l) {

@@ -95,7 +95,9 @@ struct VisibilityOptions {
   // A 16-ray packet predicted to be mostly blocked gets one closest-hit query instead of an
   // occlusion query and then a closest-hit query per blocked ray: with a parent level
   // (options.previous), when at least closestHitParentMin of its rays had a blocked parent ray;
-  // without, when the vertex's previous packet had at least closestHitPacketMin blocked rays.
+  // without, when the vertex's previous packet had at least closestHitPacketMin blocked rays; at
+  // level 0, whose packets span several vertices and have no history, always (up to 16; bunny:
+  // level-0 trace 37 -> 29 ms, a third of its rays blocked).
   // Embree answers each ray the same either way, so this changes only the time (bunny: 4 saves ~18%
   // of level 4's trace; with near fields, whose tnear helps closest-hit queries most, 2 beats 4 by
   // 2-4% at levels 2-3 with a parent level, 4 beats 2 by ~3% at level 4 without). Tests set 1
