@@ -261,11 +261,39 @@ double clippedCosine(const CellLevel& cells, int64_t cell, const Vec3& normal) {
   const CellLevel::Edge* e = &cells.edges[size_t(4 * cell)];
   double d[4];
   bool anyAbove = false;
+  unsigned above = 0, below = 0;
   for (int k = 0; k < 4; ++k) {
     d[k] = dot(c[k], normal);
     anyAbove = anyAbove || d[k] > 0;
+    above |= unsigned(d[k] > 0) << k;
+    below |= unsigned(d[k] < 0) << k;
   }
   if (!anyAbove) return 0.0;
+  // The usual cell across the horizon: no corner on it, the corners above a run around the cell
+  // (first f, last l). Its polygon is f .. l, the crossing on edge l, the crossing on the edge
+  // into f: the same edges as the general loop below takes, without its per-vertex case analysis
+  // (whose branches, unpredictable from cell to cell, were a third of this function's time).
+  static constexpr signed char kFirstAbove[16] = {-1, 0, 1, 0, 2, -1, 1, 0, 3, 3, -1, 3, 2, 2, 1, -1};
+  if ((above | below) == 15u && kFirstAbove[above] >= 0) {
+    const int f = kFirstAbove[above], runLength = __builtin_popcount(above);
+    const int l = (f + runLength - 1) & 3, p = (f + 3) & 3;
+    double sum = 0;
+    for (int i = 0; i < runLength - 1; ++i) {
+      const CellLevel::Edge& E = e[(f + i) & 3];
+      sum += E.angle * dot(E.normal, normal);
+    }
+    const int next = (l + 1) & 3;
+    const double tl = d[l] / (d[l] - d[next]), tp = d[p] / (d[p] - d[f]);
+    const Vec3 ql = c[l] + (c[next] - c[l]) * tl, qp = c[p] + (c[f] - c[p]) * tp;
+    const CellLevel::Edge& El = e[l];  // from corner l to its edge's crossing
+    sum += edgeAngle(tl * El.sine, (1 - tl) + tl * El.cosine) * dot(El.normal, normal);
+    const Vec3 w = cross(ql, qp - ql);  // along the horizon
+    const double sw = length(w);
+    if (sw > 0) sum += edgeAngle(sw, dot(ql, qp)) * dot(w, normal) / sw;
+    const CellLevel::Edge& Ep = e[p];  // from the crossing on edge p to its end corner f
+    sum += edgeAngle((1 - tp) * Ep.sine, tp + (1 - tp) * Ep.cosine) * dot(Ep.normal, normal);
+    return 0.5 * std::fabs(sum);
+  }
   struct Vertex {
     Vec3 p;          // a corner, or an (unnormalised) crossing
     int edge;        // the corner's index, or the cell edge the crossing lies on
