@@ -275,7 +275,7 @@ double clippedCosine(const CellLevel& cells, int64_t cell, const Vec3& normal) {
   // (whose branches, unpredictable from cell to cell, were a third of this function's time).
   static constexpr signed char kFirstAbove[16] = {-1, 0, 1, 0, 2, -1, 1, 0, 3, 3, -1, 3, 2, 2, 1, -1};
   if ((above | below) == 15u && kFirstAbove[above] >= 0) {
-    const int f = kFirstAbove[above], runLength = __builtin_popcount(above);
+    const int f = kFirstAbove[above], runLength = int((above & 1u) + ((above >> 1) & 1u) + ((above >> 2) & 1u) + (above >> 3));
     const int l = (f + runLength - 1) & 3, p = (f + 3) & 3;
     double sum = 0;
     for (int i = 0; i < runLength - 1; ++i) {

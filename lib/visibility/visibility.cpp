@@ -205,14 +205,11 @@ void SceneBvh::prepareNearFields(const SceneData& scene, int threads) const {
     for (size_t v = 0; v < nv; ++v) nearRadius_[v] = float(std::sqrt(longest[v]) * (1.0 - 1e-4));
     // Each triangle's corners side by side (one record per triangle the query hands over, not an
     // index triple and three scattered positions: ~30% less time).
+    // Built by the same threads, each a share, before any query (a serial build with a zeroed
+    // vector was ~5 ms of one core while the other idled).
     const size_t nt = scene.triangleCount();
-    std::vector<double> corners(9 * nt);
-    for (size_t t = 0; t < nt; ++t)
-      for (int k = 0; k < 3; ++k) {
-        const size_t c = scene.triangles[3 * t + size_t(k)];
-        for (int i = 0; i < 3; ++i)
-          corners[9 * t + size_t(3 * k + i)] = double(scene.positions[3 * c + size_t(i)]) - centre_[i];
-      }
+    std::unique_ptr<double[]> corners(new double[9 * std::max<size_t>(nt, 1)]);
+    std::atomic<size_t> nextTriangle{0}, trianglesBuilt{0};
     // In the scene's spatial order: neighbouring vertices share most of their near triangles, which
     // then stay in cache.
     const std::vector<uint32_t>& order = scene.spatialOrder;
@@ -220,10 +217,23 @@ void SceneBvh::prepareNearFields(const SceneData& scene, int threads) const {
     std::atomic<size_t> next{0};
     auto work = [&] {
       for (;;) {
+        const size_t t0 = nextTriangle.fetch_add(4096);
+        if (t0 >= nt) break;
+        const size_t t1 = std::min(nt, t0 + 4096);
+        for (size_t t = t0; t < t1; ++t)
+          for (int k = 0; k < 3; ++k) {
+            const size_t c = scene.triangles[3 * t + size_t(k)];
+            for (int i = 0; i < 3; ++i)
+              corners[9 * t + size_t(3 * k + i)] = double(scene.positions[3 * c + size_t(i)]) - centre_[i];
+          }
+        trianglesBuilt.fetch_add(t1 - t0);
+      }
+      while (trianglesBuilt.load() < nt) std::this_thread::yield();
+      for (;;) {
         const size_t i0 = next.fetch_add(256);
         if (i0 >= nv) return;
         for (size_t i = i0; i < std::min(nv, i0 + 256); ++i)
-          computeNearField(scene, ordered ? order[i] : i, corners.data());
+          computeNearField(scene, ordered ? order[i] : i, corners.get());
       }
     };
     std::vector<std::thread> pool;
@@ -231,6 +241,19 @@ void SceneBvh::prepareNearFields(const SceneData& scene, int threads) const {
     work();
     for (auto& t : pool) t.join();
   });
+}
+
+const std::vector<SceneBvh::TriangleRecord>& SceneBvh::triangleRecords(const SceneData& scene) const {
+  std::call_once(triangleRecordsOnce_, [&] {
+    triangleRecords_.resize(scene.triangleCount());
+    for (size_t t = 0; t < triangleRecords_.size(); ++t)
+      for (int k = 0; k < 3; ++k) {
+        const uint32_t v = scene.triangles[3 * t + size_t(k)];
+        triangleRecords_[t].vertex[k] = v;
+        for (int c = 0; c < 3; ++c) triangleRecords_[t].normal[3 * k + c] = scene.normals[3 * size_t(v) + size_t(c)];
+      }
+  });
+  return triangleRecords_;
 }
 
 size_t Visibility::bytes() const {
@@ -364,19 +387,8 @@ Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const 
   std::atomic<int64_t> verticesDone{0};
   std::atomic<bool> cancelled{false};
   const float* nrm = scene.normals.data();
-  // Per triangle, its vertex indices and normals side by side: a hit reads one record (48 bytes)
-  // instead of the index triple and three scattered normals.
-  struct TriangleRecord {
-    uint32_t vertex[3];
-    float normal[9];
-  };
-  std::vector<TriangleRecord> triRecords(scene.triangleCount());
-  for (size_t t = 0; t < triRecords.size(); ++t)
-    for (int k = 0; k < 3; ++k) {
-      const uint32_t v = scene.triangles[3 * t + size_t(k)];
-      triRecords[t].vertex[k] = v;
-      for (int c = 0; c < 3; ++c) triRecords[t].normal[3 * k + c] = nrm[3 * size_t(v) + size_t(c)];
-    }
+  using TriangleRecord = SceneBvh::TriangleRecord;
+  const std::vector<TriangleRecord>& triRecords = bvh.triangleRecords(scene);
   const bool keepEntries = options.keepEntries;
   // Per parent cell, its child that keeps the parent's sample (the one ray a level reuses per
   // parent; cellLevel builds the samples nested, so each parent has exactly one).

@@ -42,6 +42,14 @@ public:
   void prepareNearFields(const SceneData& scene, int threads) const;
   float nearRadius(size_t v) const { return nearRadius_[v]; }
   float nearSine(size_t v) const { return nearSine_[v]; }
+  // Per triangle of the scene, its vertex indices and normals side by side: a hit reads one record
+  // (48 bytes) instead of the index triple and three scattered normals. Built on first call, once
+  // for every level traced on this BVH (thread-safe).
+  struct TriangleRecord {
+    uint32_t vertex[3];
+    float normal[9];
+  };
+  const std::vector<TriangleRecord>& triangleRecords(const SceneData& scene) const;
 
 private:
   void computeNearField(const SceneData& scene, size_t v, const double* corners) const;
@@ -52,6 +60,8 @@ private:
   double offset_ = 0;
   mutable std::vector<float> nearRadius_, nearSine_;  // per vertex, set by prepareNearFields
   mutable std::once_flag nearFieldsOnce_;
+  mutable std::vector<TriangleRecord> triangleRecords_;
+  mutable std::once_flag triangleRecordsOnce_;
 };
 
 // One occluded (vertex, cell) of I. prim = the hit triangle, or kBackFace when the hit surface faces
