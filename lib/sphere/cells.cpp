@@ -355,9 +355,12 @@ Vec3 traceDirection(const Vec3& sample, const Vec3& normal) {
   static const double sinLift = std::sin(kHorizonLift), cosLift = std::cos(kHorizonLift);
   const double h = dot(sample, normal);
   if (h >= sinLift) return sample;
-  // Along the great circle through the sample and N: the sample's tangential part, lifted.
-  Vec3 t = normalize(sample - normal * h);
-  if (length(t) < 0.5) {
+  // Along the great circle through the sample and N: the sample's tangential part, lifted (one
+  // division: this runs for every ray of a cell across the horizon whose sample lies below).
+  const Vec3 tangential = sample - normal * h;
+  const double l = length(tangential);
+  Vec3 t = tangential * (1.0 / l);
+  if (!(l > 0)) {
     // sample == -N (or numerically so): every great circle through N qualifies; take any tangent.
     const Vec3 axis = std::fabs(normal.x) < 0.9 ? Vec3{1, 0, 0} : Vec3{0, 1, 0};
     t = normalize(cross(normal, axis));

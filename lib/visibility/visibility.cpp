@@ -865,34 +865,46 @@ void joinBlocks(Visibility& vis, size_t nv, size_t count, const std::function<Vi
     vis.rowStart[v + 1] = vis.rowStart[v];
     vis.straddleStart[v + 1] = vis.straddleStart[v];
   }
-  // The copies, in two halves on two threads (the join was one core's work while the other idled):
-  // I's entries, the masks and the straddle lists on one, A on the other. Each hands back what
-  // it copied as it goes (malloc keeps small freed blocks for reuse; every 16 MiB is returned).
+  // The copies, four arrays taken by two threads, largest first (the join was one core's work while
+  // the other idled; two fixed halves left one waiting ~6 ms at level 3): I's entries (and the
+  // masks), A's columns (with its row starts), A's values, the straddle lists. Each hands back
+  // what it copied as it goes (malloc keeps small freed blocks for reuse; every 16 MiB is returned).
+  auto released = [releaseMemory](size_t& freed, size_t bytes) {
+    freed += bytes;
+    if (releaseMemory && freed > (size_t(16) << 20)) {
+      releaseFreedMemory();
+      freed = 0;
+    }
+  };
   auto copyEntries = [&] {
     vis.entries.reserve(totalEntries);
     if (masks) vis.occludedMask.reserve(totalMask);
-    vis.straddleCells.reserve(totalStraddle);
     size_t freed = 0;
     for (size_t k = 0; k < count; ++k) {
       VisibilityBlock& b = block(k);
       vis.entries.insert(vis.entries.end(), b.entries.begin(), b.entries.end());
       if (masks) vis.occludedMask.insert(vis.occludedMask.end(), b.mask.begin(), b.mask.end());
-      vis.straddleCells.insert(vis.straddleCells.end(), b.straddleCells.begin(), b.straddleCells.end());
-      freed += b.entries.size() * sizeof(OccludedEntry) + b.mask.size() * 4 + b.straddleCells.size() * 4;
+      const size_t bytes = b.entries.size() * sizeof(OccludedEntry) + b.mask.size() * 4;
       std::vector<OccludedEntry>().swap(b.entries);
       std::vector<uint32_t>().swap(b.mask);
-      std::vector<uint32_t>().swap(b.straddleCells);
-      if (releaseMemory && freed > (size_t(16) << 20)) {
-        releaseFreedMemory();
-        freed = 0;
-      }
+      released(freed, bytes);
     }
   };
-  auto copyRows = [&] {
+  auto copyStraddles = [&] {
+    vis.straddleCells.reserve(totalStraddle);
+    size_t freed = 0;
+    for (size_t k = 0; k < count; ++k) {
+      VisibilityBlock& b = block(k);
+      vis.straddleCells.insert(vis.straddleCells.end(), b.straddleCells.begin(), b.straddleCells.end());
+      const size_t bytes = b.straddleCells.size() * 4;
+      std::vector<uint32_t>().swap(b.straddleCells);
+      released(freed, bytes);
+    }
+  };
+  auto copyColumns = [&] {
     vis.A.rowVertex.reserve(totalRows);
     vis.A.rowPtr.reserve(totalRows + 1);
     vis.A.cols.reserve(totalNnz);
-    vis.A.vals.reserve(totalNnz);
     if (vis.A.rowPtr.empty()) vis.A.rowPtr.push_back(0);
     size_t freed = 0;
     for (size_t k = 0; k < count; ++k) {
@@ -901,31 +913,42 @@ void joinBlocks(Visibility& vis, size_t nv, size_t count, const std::function<Vi
       vis.A.rowVertex.insert(vis.A.rowVertex.end(), b.A.rowVertex.begin(), b.A.rowVertex.end());
       for (size_t r = 1; r < b.A.rowPtr.size(); ++r) vis.A.rowPtr.push_back(base + b.A.rowPtr[r]);
       vis.A.cols.insert(vis.A.cols.end(), b.A.cols.begin(), b.A.cols.end());
+      const size_t bytes = (b.A.cols.size() + b.A.rowVertex.size() + b.A.rowPtr.size()) * 4;
+      std::vector<uint32_t>().swap(b.A.cols);
+      std::vector<uint32_t>().swap(b.A.rowVertex);
+      std::vector<uint32_t>().swap(b.A.rowPtr);
+      released(freed, bytes);
+    }
+  };
+  auto copyValues = [&] {
+    vis.A.vals.reserve(totalNnz);
+    size_t freed = 0;
+    for (size_t k = 0; k < count; ++k) {
+      VisibilityBlock& b = block(k);
       vis.A.vals.insert(vis.A.vals.end(), b.A.vals.begin(), b.A.vals.end());
-      freed += b.A.nnz() * 8;
-      b.A = SparseRows();
-      if (releaseMemory && freed > (size_t(16) << 20)) {
-        releaseFreedMemory();
-        freed = 0;
+      const size_t bytes = b.A.vals.size() * 4;
+      std::vector<float>().swap(b.A.vals);
+      released(freed, bytes);
+    }
+  };
+  const std::function<void()> tasks[] = {copyEntries, copyColumns, copyValues, copyStraddles};
+  std::atomic<size_t> nextTask{0};
+  std::mutex errorLock;
+  std::exception_ptr error;
+  auto worker = [&] {
+    for (size_t t; (t = nextTask.fetch_add(1)) < 4;) {
+      try {
+        tasks[t]();
+      } catch (...) {
+        std::lock_guard<std::mutex> g(errorLock);
+        if (!error) error = std::current_exception();
       }
     }
   };
-  std::exception_ptr rowsError;
-  std::thread rows([&] {
-    try {
-      copyRows();
-    } catch (...) {
-      rowsError = std::current_exception();
-    }
-  });
-  try {
-    copyEntries();
-  } catch (...) {
-    rows.join();
-    throw;
-  }
-  rows.join();
-  if (rowsError) std::rethrow_exception(rowsError);
+  std::thread helper(worker);
+  worker();
+  helper.join();
+  if (error) std::rethrow_exception(error);
   for (size_t k = 0; k < count; ++k) block(k) = VisibilityBlock();
   if (releaseMemory) releaseFreedMemory();
   vis.rowsWithOcclusion = 0;
