@@ -18,7 +18,8 @@
 #define PPRT_IR_SCALE(k) a##k *= rho;
 #define PPRT_IR_STORE(k) vstore16(a##k, k, dst);
 #define PPRT_IR_ADD(k) vstore16(vload16(k, t) + a##k, k, t);
-#define PPRT_IR_LOAD(k) float16 a##k = vload16(k, p);
+#define PPRT_IR_COPY(k) a##k = vload16(k, src); vstore16(a##k, k, dst);
+#define PPRT_IR_RELOAD(k) a##k = vload16(k, dst);
 
 // One bounce of one channel. One work-item per row of A (a vertex with occluded, front-facing hits);
 // independent float16 accumulators: PoCL does not vectorise a scalar loop over columns but does
@@ -27,10 +28,10 @@
 // stays in cache. cur's rows outside A stay zero. The bounce is also added to the transport's
 // columns chunkStart..chunkStart+width, and each row's energy (sum over the chunk) is written for
 // the adaptive stop. Chunk buffers hold vertex rows by slot: cols[] are slots, rowVertex[r] is the
-// row's vertex (albedo, transport) and rowSlot[r] its slot (cur). The second kernel sums each
-// WIDTH-float row of a chunk buffer (the chunk of T0); the third gathers that chunk from the
-// transport into slot order (slot i = vertex order[i]), zero past width.
-#define PPRT_IR_KERNELS(CHANNEL, SUMS, GATHER, WIDTH, VECS, SUM)                                                          \
+// row's vertex (albedo, transport) and rowSlot[r] its slot (cur). The second gathers a chunk of
+// T0 from the transport into slot order (slot i = vertex order[i]), zero past width, in float16
+// when the chunk is whole, and sums each row (the chunk's energy, for the adaptive stop).
+#define PPRT_IR_KERNELS(CHANNEL, GATHER, WIDTH, VECS, SUM)                                                          \
   __kernel void CHANNEL(__global const uint* rowPtr, __global const uint* cols, __global const float* vals,       \
                         __global const uint* rowVertex, uint rows, uint vertices, uint channel,                   \
                         __global const float* albedo, __global const float* prev, __global float* cur,            \
@@ -62,25 +63,26 @@
     float4 s4 = s8.lo + s8.hi;                                                                                    \
     energy[(ulong)channel * rows + r] = (s4.x + s4.y) + (s4.z + s4.w);                                            \
   }                                                                                                               \
-  __kernel void SUMS(__global const float* buf, uint rows, __global float* out) {                                 \
-    uint r = get_global_id(0);                                                                                    \
-    if (r >= rows) return;                                                                                        \
-    __global const float* p = buf + (ulong)r * WIDTH;                                                             \
-    VECS(PPRT_IR_LOAD)                                                                                            \
-    float16 s = SUM;                                                                                              \
-    float8 s8 = s.lo + s.hi;                                                                                      \
-    float4 s4 = s8.lo + s8.hi;                                                                                    \
-    out[r] = (s4.x + s4.y) + (s4.z + s4.w);                                                                       \
-  }                                                                                                               \
   __kernel void GATHER(__global const float* transport, uint cells, uint chunkStart, uint width,                  \
-                       __global const uint* order, uint vertices, uint rows, __global float* chunk) {             \
+                       __global const uint* order, uint vertices, uint rows, __global float* chunk,               \
+                       __global float* sums) {                                                                    \
     uint r = get_global_id(0);                                                                                    \
     if (r >= rows) return;                                                                                        \
     uint channel = r / vertices, slot = r - channel * vertices;                                                   \
     __global const float* src = transport + ((ulong)channel * vertices + order[slot]) * cells + chunkStart;       \
     __global float* dst = chunk + (ulong)r * WIDTH;                                                               \
-    for (uint k = 0; k < WIDTH; ++k) dst[k] = k < width ? src[k] : 0.0f;                                          \
+    VECS(PPRT_IR_ZERO)                                                                                            \
+    if (width == WIDTH) {                                                                                         \
+      VECS(PPRT_IR_COPY)                                                                                          \
+    } else {                                                                                                      \
+      for (uint k = 0; k < WIDTH; ++k) dst[k] = k < width ? src[k] : 0.0f;                                        \
+      VECS(PPRT_IR_RELOAD)                                                                                        \
+    }                                                                                                             \
+    float16 s = SUM;                                                                                              \
+    float8 s8 = s.lo + s.hi;                                                                                      \
+    float4 s4 = s8.lo + s8.hi;                                                                                    \
+    sums[r] = (s4.x + s4.y) + (s4.z + s4.w);                                                                      \
   }
 
-PPRT_IR_KERNELS(pprt_ir_channel, pprt_row_sums, pprt_gather_chunk, 64, PPRT_IR_VECS_64, PPRT_IR_SUM_64)
-PPRT_IR_KERNELS(pprt_ir_channel_16, pprt_row_sums_16, pprt_gather_chunk_16, 16, PPRT_IR_VECS_16, PPRT_IR_SUM_16)
+PPRT_IR_KERNELS(pprt_ir_channel, pprt_gather_chunk, 64, PPRT_IR_VECS_64, PPRT_IR_SUM_64)
+PPRT_IR_KERNELS(pprt_ir_channel_16, pprt_gather_chunk_16, 16, PPRT_IR_VECS_16, PPRT_IR_SUM_16)

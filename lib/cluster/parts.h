@@ -43,8 +43,8 @@ Visibility readParentRows(ByteReader& r, size_t vertices, int parentLevel, uint6
 std::vector<float> directRows(const std::shared_ptr<ClDevice>& dev, const SceneData& scene, const VisPart& part,
                               int level, uint32_t channels, const BakeOptions& options);
 
-// pprt_row_sums of one 64-float row, in the kernel's order of float additions (host replica: the
-// master sums the energy of a T0 chunk without a device round trip).
+// pprt_gather_chunk's sum of one 64-float row, in the kernel's order of float additions (host
+// replica: the master sums the energy of a T0 chunk without a device round trip).
 float rowSum64(const float* p);
 
 // The T0 chunk [channel][vertex][64] that runBake's IR reads for bounce 1 of chunk c: columns below

@@ -446,7 +446,6 @@ void addInterreflections(const std::shared_ptr<ClDevice>& dev, const SceneData& 
   ClBuffer rowSums(ctx, CL_MEM_READ_WRITE, size_t(channels) * nv * sizeof(float));
   std::vector<float> hostEnergy(size_t(channels) * std::max(rows, nv));
   cl_kernel kir = dev->kernel(chunkWidth == 16 ? "pprt_ir_channel_16" : "pprt_ir_channel");
-  cl_kernel ksum = dev->kernel(chunkWidth == 16 ? "pprt_row_sums_16" : "pprt_row_sums");
   cl_kernel kgather = dev->kernel(chunkWidth == 16 ? "pprt_gather_chunk_16" : "pprt_gather_chunk");
   const uint32_t sumRows = channels * nv;
   auto sumFloats = [](const std::vector<float>& v, size_t n) {
@@ -471,12 +470,9 @@ void addInterreflections(const std::shared_ptr<ClDevice>& dev, const SceneData& 
     const uint32_t start = c * chunkWidth, width = std::min<uint32_t>(chunkWidth, cells - start);
     // The chunk of T0 (every vertex, every channel) into P0 in slot order; columns past width are
     // zero (a partial last chunk would otherwise see the previous chunk's columns in its sums).
-    setArgs(kgather, 0, t->buffer, cells, start, width, orderMem, nv, sumRows, p0.mem);
+    setArgs(kgather, 0, t->buffer, cells, start, width, orderMem, nv, sumRows, p0.mem, rowSums.mem);
     size_t gg = roundUp(sumRows, kRowGroup), lg = kRowGroup;
     checkCL(clEnqueueNDRangeKernel(q, kgather, 1, nullptr, &gg, &lg, 0, nullptr, nullptr), "pprt_gather_chunk");
-    setArgs(ksum, 0, p0.mem, sumRows, rowSums.mem);
-    size_t gs = roundUp(sumRows, kRowGroup), ls = kRowGroup;
-    checkCL(clEnqueueNDRangeKernel(q, ksum, 1, nullptr, &gs, &ls, 0, nullptr, nullptr), "pprt_row_sums");
     checkCL(clEnqueueReadBuffer(q, rowSums.mem, CL_TRUE, 0, sumRows * sizeof(float), hostEnergy.data(), 0, nullptr,
                                 nullptr),
             "read row sums");
