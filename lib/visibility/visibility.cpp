@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <chrono>
 #include <condition_variable>
 #include <limits>
@@ -512,18 +513,34 @@ Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const 
         int64_t below = 0;
         const uint8_t traceBelow = options.skipHorizon ? 0 : 1;
         if (!prev) {
-          for (uint32_t j = 0; j < uint32_t(cells); ++j) {
-            const uint8_t c = cls[j];
-            *out = {j, uint8_t(local), c, 0};
-            out += (c != 0) | traceBelow;
-            straddleScratch[straddles] = j;
-            straddles += c == 1;
-            below += c == 0;
+          for (uint32_t j0 = 0; j0 < uint32_t(cells); j0 += 4) {  // cells: a multiple of 6 * 4^level
+            const uint32_t j1 = std::min(j0 + 4, uint32_t(cells));
+            uint32_t quad = 0;
+            std::memcpy(&quad, cls.data() + j0, j1 - j0);
+            if (quad == 0 && !traceBelow) {
+              below += j1 - j0;
+              continue;
+            }
+            for (uint32_t j = j0; j < j1; ++j) {
+              const uint8_t c = cls[j];
+              *out = {j, uint8_t(local), c, 0};
+              out += (c != 0) | traceBelow;
+              straddleScratch[straddles] = j;
+              straddles += c == 1;
+              below += c == 0;
+            }
           }
         } else {
           // Per parent cell (previous level): whether its ray was blocked, from the vertex's entries.
           for (const OccludedEntry* e = pe; e < pend; ++e) parentBlocked[e->cell] = 1;
           for (uint32_t parent = 0; parent < uint32_t(cells / 4); ++parent) {
+            // A parent wholly below the horizon (about half of them) adds nothing but its count.
+            uint32_t quad;
+            std::memcpy(&quad, cls.data() + 4 * size_t(parent), 4);
+            if (quad == 0 && !traceBelow) {
+              below += 4;
+              continue;
+            }
             const uint8_t blocked = parentBlocked[parent];
             const uint32_t reused = reusedChild[parent];
             for (uint32_t j = 4 * parent; j < 4 * parent + 4; ++j) {
