@@ -2,6 +2,7 @@
 
 #include <zlib.h>
 
+#include <algorithm>
 #include <cstdio>
 #include <cstring>
 #include <fstream>
@@ -45,31 +46,72 @@ uint64_t checkpointFingerprint(const SceneData& s, bool skipHorizon) {
 }
 
 void writeCheckpoint(const std::string& path, const Visibility& vis, uint64_t fingerprint) {
-  // Payload: rowStart then entries, one zlib stream.
-  std::vector<unsigned char> raw(vis.rowStart.size() * sizeof(uint64_t) + vis.entries.size() * sizeof(OccludedEntry));
-  std::memcpy(raw.data(), vis.rowStart.data(), vis.rowStart.size() * sizeof(uint64_t));
-  if (!vis.entries.empty())
-    std::memcpy(raw.data() + vis.rowStart.size() * sizeof(uint64_t), vis.entries.data(),
-                vis.entries.size() * sizeof(OccludedEntry));
-  uLongf bound = compressBound(uLong(raw.size()));
-  std::vector<unsigned char> packed(bound);
-  // Stored (level 0): a checkpoint lives only until the bake completes, and deflating I (tens of
-  // MiB) would take the cores from the next level's trace for longer than the write takes.
-  if (compress2(packed.data(), &bound, raw.data(), uLong(raw.size()), 0) != Z_OK)
-    fail(PPRT_ERROR_IO, path + ": checkpoint compression failed");
+  // Payload: rowStart then entries, one zlib stream, stored (level 0): a checkpoint lives only
+  // until the bake completes, and deflating I (tens of MiB) would take the cores from the next
+  // level's trace for longer than the write takes. Streamed in pieces straight from I: copying I
+  // and its stream whole (twice its size, ~48 MiB for the bunny's level 3) raised the CLI's peak,
+  // which comes during the next level. The header, which needs the stream's size and CRC, is
+  // written last over a placeholder.
   Header h{};
   std::memcpy(h.magic, kMagic, 8);
   h.fingerprint = fingerprint;
   h.level = uint32_t(vis.level);
   h.vertices = vis.rowStart.size() - 1;
   h.entries = vis.entries.size();
-  h.compressedBytes = bound;
-  h.dataCrc = uint32_t(crc32(0, raw.data(), uInt(raw.size())));
-  h.headerCrc = uint32_t(crc32(0, reinterpret_cast<const Bytef*>(&h), uInt(offsetof(Header, headerCrc))));
   writeAtomically(path, [&](const std::string& tmp) {
     FILE* f = std::fopen(tmp.c_str(), "wb");
     if (!f) fail(PPRT_ERROR_IO, path + ": cannot write checkpoint");
-    bool ok = std::fwrite(&h, sizeof h, 1, f) == 1 && std::fwrite(packed.data(), 1, bound, f) == bound;
+    z_stream z{};
+    bool ok = deflateInit(&z, 0) == Z_OK;
+    if (!ok) {
+      std::fclose(f);
+      fail(PPRT_ERROR_IO, path + ": checkpoint compression failed");
+    }
+    ok = std::fwrite(&h, sizeof h, 1, f) == 1;
+    uint32_t crc = uint32_t(crc32(0, nullptr, 0));
+    uint64_t written = 0;
+    std::vector<unsigned char> out(size_t(1) << 20);
+    const struct {
+      const void* data;
+      size_t bytes;
+    } parts[] = {{vis.rowStart.data(), vis.rowStart.size() * sizeof(uint64_t)},
+                 {vis.entries.data(), vis.entries.size() * sizeof(OccludedEntry)}};
+    for (size_t p = 0; p < 2 && ok; ++p) {
+      const unsigned char* data = static_cast<const unsigned char*>(parts[p].data);
+      for (size_t done = 0; done < parts[p].bytes && ok;) {
+        const size_t piece = std::min<size_t>(parts[p].bytes - done, size_t(1) << 20);
+        crc = uint32_t(crc32(crc, data + done, uInt(piece)));
+        z.next_in = const_cast<Bytef*>(data + done);
+        z.avail_in = uInt(piece);
+        const bool last = p == 1 && done + piece == parts[p].bytes;
+        int status = Z_OK;
+        do {
+          z.next_out = out.data();
+          z.avail_out = uInt(out.size());
+          status = deflate(&z, last ? Z_FINISH : Z_NO_FLUSH);
+          const size_t n = out.size() - z.avail_out;
+          ok = ok && status != Z_STREAM_ERROR && std::fwrite(out.data(), 1, n, f) == n;
+          written += n;
+        } while (ok && (z.avail_out == 0 || (last && status != Z_STREAM_END)));
+        done += piece;
+      }
+    }
+    if (ok && parts[1].bytes == 0) {  // no entries: finish the stream after rowStart
+      int status = Z_OK;
+      do {
+        z.next_out = out.data();
+        z.avail_out = uInt(out.size());
+        status = deflate(&z, Z_FINISH);
+        const size_t n = out.size() - z.avail_out;
+        ok = status != Z_STREAM_ERROR && std::fwrite(out.data(), 1, n, f) == n;
+        written += n;
+      } while (ok && status != Z_STREAM_END);
+    }
+    deflateEnd(&z);
+    h.compressedBytes = written;
+    h.dataCrc = crc;
+    h.headerCrc = uint32_t(crc32(0, reinterpret_cast<const Bytef*>(&h), uInt(offsetof(Header, headerCrc))));
+    ok = ok && std::fseek(f, 0, SEEK_SET) == 0 && std::fwrite(&h, sizeof h, 1, f) == 1;
     ok = (std::fclose(f) == 0) && ok;
     if (!ok) fail(PPRT_ERROR_IO, path + ": checkpoint write failed");
   });
