@@ -333,7 +333,7 @@ struct FaceGrid {
 // normalised direction's dot product, so over a cell (a rectangle of the face) its extremes lie at
 // corners. A cell whose extremes clear the margin is above, below or across, decided in float,
 // branch-free, for the whole face at once (the vertex-by-vertex walk down a cell quadtree it
-// replaces was branch-bound: ~60% of the trace's own time outside Embree at level 3). A cell with a
+// replaces was branch-bound: ~34 of 52 ms of classification per trace thread at level 3). A cell with a
 // corner within the margin gets horizonClass, which decides from the stored corners in double. So
 // every cell gets the class horizonClass gives it (float rounding here is ~1e-6, far below the
 // margin).
