@@ -15,31 +15,6 @@ option(PPRT_BUILD_APPS "Build the command-line tools" ON)
 option(PPRT_BUILD_CLUSTER "Build pprt-cluster (MPI)" ON)
 option(PPRT_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
 
-# Instruction set of the host code (the trace's packet set-up, cell classification, row merging):
-# AUTO builds for x86-64-v3 (AVX2, FMA; Haswell and Zen or later) when the building machine has
-# it, NONE for the compiler's default target; anything else is passed as -march=VALUE (native,
-# x86-64-v4, ...). Bunny, progressive level 3: ~3% faster with x86-64-v3 (docs/bench). Floating-
-# point contraction stays off whatever the choice, so every build gives the same bits.
-# OpenCL kernels are compiled by the device's own compiler at run time and are not affected.
-set(PPRT_SIMD "AUTO" CACHE STRING "Host instruction set: AUTO, NONE or a -march value")
-add_compile_options(-ffp-contract=off)
-set(PPRT_MARCH "")
-if(PPRT_SIMD STREQUAL "AUTO")
-  if(CMAKE_SYSTEM_PROCESSOR MATCHES "^(x86_64|AMD64|amd64)$" AND NOT CMAKE_CROSSCOMPILING)
-    try_run(PPRT_HOST_V3_RUN PPRT_HOST_V3_COMPILE ${CMAKE_BINARY_DIR}/simd_check
-      ${CMAKE_SOURCE_DIR}/cmake/host_x86_64_v3.c)
-    if(PPRT_HOST_V3_COMPILE AND PPRT_HOST_V3_RUN EQUAL 0)
-      set(PPRT_MARCH "x86-64-v3")
-    endif()
-  endif()
-elseif(NOT PPRT_SIMD STREQUAL "NONE")
-  set(PPRT_MARCH "${PPRT_SIMD}")
-endif()
-if(PPRT_MARCH)
-  add_compile_options(-march=${PPRT_MARCH})
-endif()
-message(STATUS "pprt host code: -march=${PPRT_MARCH} (PPRT_SIMD=${PPRT_SIMD})")
-
 set(PPRT_WARNINGS -Wall -Wextra -Wno-unused-parameter)
 if(PPRT_WERROR)
   list(APPEND PPRT_WARNINGS -Werror)
