@@ -603,9 +603,9 @@ BakeResult runBake(const std::shared_ptr<ClDevice>& dev, const std::shared_ptr<c
     vo.skipHorizon = o.skipHorizon;
     vo.previous = (o.reuseRays && previous) ? previous : nullptr;
     vo.keepEntries = level < o.level;  // only a next level reads I's entries
-    // Near fields cost ~50 ms of the 2 cores to find: a one-shot bake at level 1 does not earn that
-    // back (trace 107 -> 141 ms; level 2 breaks even, 3 and 4 gain 6-10%); a progressive bake finds
-    // them at level 1 for levels 1 to R.
+    // Near fields cost ~30 ms of the 2 cores to find (~50 when this was measured): a one-shot bake
+    // at level 1 does not earn that back (trace 107 -> 141 ms; level 2 broke even, 3 and 4 gain
+    // 6-10%); a progressive bake finds them at level 1 for levels 1 to R.
     vo.nearField = o.progressive || level >= 2;
     // Levels before the last keep their freed memory with the allocator for the next level, which
     // reuses it at once (faulting pages back in cost ~25 ms by level 3); the last level, where the

@@ -12,6 +12,10 @@
 
 #include "core/sysinfo.h"
 
+#ifdef __SSE__
+#include <xmmintrin.h>
+#endif
+
 namespace pprt {
 
 SceneBvh::SceneBvh(RTCDevice device, const SceneData& scene, RTCBuildQuality quality) {
@@ -82,82 +86,97 @@ SceneBvh::~SceneBvh() {
 
 namespace {
 
-// The largest dot(n, u) over the directions u from o to the points of the triangle whose corners,
-// seen from o, are the unit directions u[3] (p: the corners themselves): the central projection of
-// a triangle is the spherical triangle of its corner directions, whose maximum of a linear function
-// lies at a corner, inside an edge's arc, or at n itself when n is inside.
-double maxTriangleSine(const Vec3& o, const Vec3& n, const Vec3 p[3], const Vec3 u[3], double corners) {
-  // n inside the projection: the ray along n meets the triangle's plane inside the triangle.
-  const double s0 = dot(n, cross(u[0], u[1])), s1 = dot(n, cross(u[1], u[2])), s2 = dot(n, cross(u[2], u[0]));
-  if ((s0 >= 0 && s1 >= 0 && s2 >= 0) || (s0 <= 0 && s1 <= 0 && s2 <= 0)) {
-    const Vec3 N = cross(p[1] - p[0], p[2] - p[0]);
-    const double den = dot(N, n);
-    if (den == 0 || dot(N, p[0] - o) / den > 0) return 1.0;
-  }
-  double best = corners;
-  for (int k = 0; k < 3; ++k) {
-    const Vec3& a = u[k];
-    const Vec3& b = u[(k + 1) % 3];
-    Vec3 m = cross(a, b);
-    const double ml = length(m);
-    if (!(ml > 1e-300)) {
-      if (dot(a, b) < 0) return 1.0;  // o on the edge: the arc is half a great circle
-      continue;                       // a point: counted above
-    }
-    m = m / ml;
-    const Vec3 q = n - m * dot(n, m);  // n projected onto the arc's great circle
-    if (dot(cross(a, q), m) >= 0 && dot(cross(q, b), m) >= 0) best = std::max(best, length(q));
-  }
-  return best;
+// The candidates a near-field point query hands over: every triangle of a leaf whose box meets the
+// ball (~40 per vertex on the bunny), evaluated afterwards in one branch-free pass.
+bool collectNearTriangle(RTCPointQueryFunctionArguments* args) {
+  static_cast<std::vector<uint32_t>*>(args->userPtr)->push_back(args->primID);
+  return false;
 }
 
-// What the point query hands each leaf primitive: the vertex's frame, the triangles' corners and
-// the highest sine so far.
-struct NearFieldQuery {
-  const double* corners;  // 9 per triangle, in the centred frame
-  Vec3 o, n;
-  double high;  // the largest sine of a near triangle so far (0: traced rays are above the horizon)
-};
+// Four floats, and four lane masks (-1 or 0), with GCC's vector extensions (SSE on x86-64).
+typedef float F4 __attribute__((vector_size(16)));
+typedef int32_t M4 __attribute__((vector_size(16)));
+inline F4 sqrt4(F4 x) {
+#ifdef __SSE__
+  return F4(_mm_sqrt_ps(__m128(x)));
+#else
+  for (int i = 0; i < 4; ++i) x[i] = std::sqrt(x[i]);
+  return x;
+#endif
+}
+inline F4 max4(F4 a, F4 b) { return a > b ? a : b; }
+inline F4 splat4(float x) { return F4{x, x, x, x}; }
 
-bool nearFieldPrimitive(RTCPointQueryFunctionArguments* args) {
-  NearFieldQuery& q = *static_cast<NearFieldQuery*>(args->userPtr);
-  if (q.high >= 1.0) return false;
-  const double* c = q.corners + 9 * size_t(args->primID);
-  Vec3 p[3], u[3];
-  double h[3];
-  bool above = false;
+// The largest n . u over the unit directions u from the origin to the points of a triangle, for
+// four triangles at once, corners k = 0..2 given relative to the origin (p[k][c]: coordinate c of
+// corner k): 0 for a triangle wholly at or below the tangent plane (no traced ray meets it), else
+// the maximum over its central projection, the spherical triangle of the corner directions, where
+// a linear function peaks at a corner, inside an edge's arc, or at n itself when n is inside.
+// Float and branch-free (the double, branchy version per triangle was ~80% of the near fields'
+// 42 ms); its rounding, ~1e-6, is far below the 1e-3 margin computeNearField adds, and each case
+// float could not decide (the origin on a corner or within ~1e-3 of an edge's line) gives 1.
+F4 triangleSines(const F4 n[3], const F4 p[3][3]) {
+  const F4 zero = splat4(0.0f), one = splat4(1.0f);
+  F4 u[3][3];
+  // reachesOne: n itself is in the projection, or float could not decide (then 1 is safe).
+  M4 above = zero > one, reachesOne = zero > one;  // all false
+  F4 best = splat4(-1.0f);
   for (int k = 0; k < 3; ++k) {
-    p[k] = Vec3(c[3 * k], c[3 * k + 1], c[3 * k + 2]);
-    h[k] = dot(p[k] - q.o, q.n);
-    above = above || h[k] > 0;
+    const F4 h = p[k][0] * n[0] + p[k][1] * n[1] + p[k][2] * n[2];
+    const F4 l = sqrt4(p[k][0] * p[k][0] + p[k][1] * p[k][1] + p[k][2] * p[k][2]);
+    above |= h > zero;
+    reachesOne |= ~(l > zero);
+    const F4 inv = l > zero ? one / l : zero;
+    for (int c = 0; c < 3; ++c) u[k][c] = p[k][c] * inv;
+    best = max4(best, h * inv);
   }
-  // Its points are convex mixes of corners at or below o's tangent plane: no traced ray meets it.
-  if (!above) return false;
-  double corners = -1.0;
+  auto cross = [](const F4 a[3], const F4 b[3], F4 out[3]) {
+    out[0] = a[1] * b[2] - a[2] * b[1];
+    out[1] = a[2] * b[0] - a[0] * b[2];
+    out[2] = a[0] * b[1] - a[1] * b[0];
+  };
+  auto dot = [](const F4 a[3], const F4 b[3]) { return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]; };
+  // n inside the projection: the line along n meets the triangle; in front of the origin when the
+  // plane lies ahead along n (or n is parallel to it).
+  F4 s[3], m[3][3];
   for (int k = 0; k < 3; ++k) {
-    const double l = length(p[k] - q.o);
-    if (!(l > 0)) {  // the origin on a corner: anything may touch it
-      q.high = 1.0;
-      return false;
-    }
-    u[k] = (p[k] - q.o) / l;
-    corners = std::max(corners, h[k] / l);
+    cross(u[k], u[(k + 1) % 3], m[k]);
+    s[k] = dot(n, m[k]);
   }
-  // A cheap bound first: a point of the projection is x/|x| for x in the flat triangle of the u[k],
-  // so its sine is at most corners / min|x|, min|x| >= the distance from o to that triangle's plane.
-  const Vec3 N = cross(u[1] - u[0], u[2] - u[0]);
-  const double area = length(N);
-  if (area > 0) {
-    const double planeDistance = std::fabs(dot(N, u[0])) / area;
-    if (corners > 0 && planeDistance > 0 && corners <= q.high * planeDistance) return false;
+  const M4 inside = ((s[0] >= zero) & (s[1] >= zero) & (s[2] >= zero)) | ((s[0] <= zero) & (s[1] <= zero) & (s[2] <= zero));
+  F4 e[3], f[3], N[3];
+  for (int c = 0; c < 3; ++c) {
+    e[c] = p[1][c] - p[0][c];
+    f[c] = p[2][c] - p[0][c];
   }
-  q.high = std::max(q.high, maxTriangleSine(q.o, q.n, p, u, corners));
-  return false;
+  cross(e, f, N);
+  const F4 den = dot(N, n), num = dot(N, p[0]);
+  reachesOne |= inside & ((den == zero) | (num * den > zero));
+  for (int k = 0; k < 3; ++k) {
+    const F4* a = u[k];
+    const F4* b = u[(k + 1) % 3];
+    const F4 ml = sqrt4(dot(m[k], m[k]));
+    // A short arc (corners within 1e-3 rad) peaks within ~1e-7 of its corners; a nearly half great
+    // circle (the origin near the edge's line) has a plane float cannot fix: 1.
+    const M4 tiny = ~(ml > splat4(1e-3f));
+    reachesOne |= tiny & (dot(a, b) < zero);
+    const F4 mi = tiny ? zero : one / ml;
+    F4 mm[3], q[3], aq[3], qb[3];
+    for (int c = 0; c < 3; ++c) mm[c] = m[k][c] * mi;
+    const F4 nm = dot(n, mm);
+    for (int c = 0; c < 3; ++c) q[c] = n[c] - mm[c] * nm;
+    // q between the corners on the arc: (a x q) . m >= 0 and (q x b) . m >= 0.
+    cross(a, q, aq);
+    cross(q, b, qb);
+    const M4 onArc = ~tiny & (dot(aq, mm) >= zero) & (dot(qb, mm) >= zero);
+    best = onArc ? max4(best, sqrt4(dot(q, q))) : best;
+  }
+  return above ? (reachesOne ? one : best) : zero;
 }
 
 }  // namespace
 
-void SceneBvh::computeNearField(const SceneData& scene, size_t v, const double* corners) const {
+void SceneBvh::computeNearField(const SceneData& scene, size_t v, const double* corners, NearFieldScratch& scratch) const {
   // Margin in sine above the highest near triangle: keeps a ray said to be clear at least ~1e-3
   // of its distance away from every near triangle, far above float rounding.
   constexpr double kMargin = 1e-3;
@@ -165,25 +184,52 @@ void SceneBvh::computeNearField(const SceneData& scene, size_t v, const double* 
   const Vec3 n(scene.normals[3 * v], scene.normals[3 * v + 1], scene.normals[3 * v + 2]);
   const double r = nearRadius_[v] / (1.0 - 1e-4);
   if (!(r > 0) || dot(n, n) == 0) return;
-  NearFieldQuery q{corners, origin(v), n, 0.0};
+  const Vec3 o = origin(v);
   // Every triangle whose leaf box meets the ball (a superset of those within r).
   RTCPointQuery query;
-  query.x = float(q.o.x);
-  query.y = float(q.o.y);
-  query.z = float(q.o.z);
+  query.x = float(o.x);
+  query.y = float(o.y);
+  query.z = float(o.z);
   query.radius = float(r * 1.001);
   query.time = 0.0f;
   RTCPointQueryContext ctx;
   rtcInitPointQueryContext(&ctx);
-  rtcPointQuery(scene_, &query, &ctx, nearFieldPrimitive, &q);
-  if (q.high + kMargin < 1.0) nearSine_[v] = float(q.high + kMargin);
+  std::vector<uint32_t>& prims = scratch.prims;
+  prims.clear();
+  rtcPointQuery(scene_, &query, &ctx, collectNearTriangle, &prims);
+  // Corners relative to the origin, subtracted in double (a corner ~1e-5 of the scene away from
+  // the origin keeps its direction), then float, one array per corner coordinate.
+  const size_t m = prims.size();
+  scratch.corners.resize(9 * m);
+  float* c = scratch.corners.data();
+  for (size_t i = 0; i < m; ++i) {
+    const double* t = corners + 9 * size_t(prims[i]);
+    for (int k = 0; k < 3; ++k) {
+      c[(3 * k) * m + i] = float(t[3 * k] - o.x);
+      c[(3 * k + 1) * m + i] = float(t[3 * k + 1] - o.y);
+      c[(3 * k + 2) * m + i] = float(t[3 * k + 2] - o.z);
+    }
+  }
+  const F4 nv[3] = {splat4(float(n.x)), splat4(float(n.y)), splat4(float(n.z))};
+  double high = 0.0;
+  for (size_t i0 = 0; i0 < m; i0 += 4) {
+    // Lanes past the last candidate: a point below the tangent plane, which counts 0.
+    F4 p[3][3];
+    for (int k = 0; k < 3; ++k)
+      for (int cc = 0; cc < 3; ++cc)
+        for (size_t l = 0; l < 4; ++l) p[k][cc][l] = i0 + l < m ? c[(3 * k + cc) * m + i0 + l] : -nv[cc][0];
+    const F4 sines = triangleSines(nv, p);
+    for (size_t l = 0; l < 4 && i0 + l < m; ++l) high = std::max(high, double(sines[l]));
+  }
+  if (high + kMargin < 1.0) nearSine_[v] = float(high + kMargin);
 }
 
 void SceneBvh::prepareNearFields(const SceneData& scene, int threads) const {
   std::call_once(nearFieldsOnce_, [&] {
     const size_t nv = scene.vertexCount();
     // The radius: the vertex's longest edge (bunny, level 3: 12% less trace time for 89 ms of one
-    // thread to find the near fields; twice the edge saved 14% for 238 ms, 0.7 times 9% for 69).
+    // thread to find the near fields, in the double evaluation; twice the edge saved 14% for 238 ms,
+    // 0.7 times 9% for 69).
     // Stored a little short: Embree measures t in units of the float direction's length (1 within
     // ~1e-7), and the segment [0, radius] must stay inside the ball searched.
     std::vector<double> longest(nv, 0.0);
@@ -217,6 +263,7 @@ void SceneBvh::prepareNearFields(const SceneData& scene, int threads) const {
     const bool ordered = order.size() == nv;
     std::atomic<size_t> next{0};
     auto work = [&] {
+      NearFieldScratch scratch;
       for (;;) {
         const size_t t0 = nextTriangle.fetch_add(4096);
         if (t0 >= nt) break;
@@ -234,7 +281,7 @@ void SceneBvh::prepareNearFields(const SceneData& scene, int threads) const {
         const size_t i0 = next.fetch_add(256);
         if (i0 >= nv) return;
         for (size_t i = i0; i < std::min(nv, i0 + 256); ++i)
-          computeNearField(scene, ordered ? order[i] : i, corners.get());
+          computeNearField(scene, ordered ? order[i] : i, corners.get(), scratch);
       }
     };
     std::vector<std::thread> pool;

@@ -52,7 +52,11 @@ public:
   const std::vector<TriangleRecord>& triangleRecords(const SceneData& scene) const;
 
 private:
-  void computeNearField(const SceneData& scene, size_t v, const double* corners) const;
+  struct NearFieldScratch {  // one per thread: the candidates of one vertex's point query
+    std::vector<uint32_t> prims;
+    std::vector<float> corners;
+  };
+  void computeNearField(const SceneData& scene, size_t v, const double* corners, NearFieldScratch& scratch) const;
   RTCScene scene_ = nullptr;
   std::vector<float> vertices_;  // centred, 3 per vertex plus Embree's padding
   std::vector<double> origins_;  // 3 per vertex
@@ -116,7 +120,7 @@ struct VisibilityOptions {
   int closestHitPacketMin = 4;
   // Rays in a vertex's free near field (SceneBvh::prepareNearFields) start past it: the same
   // answers in less time (bunny, level 3: 10-14% less trace time). Used from level 1 on (level 0's
-  // few rays do not repay finding the near fields, ~50 ms on 2 threads), over the whole mesh only
+  // few rays do not repay finding the near fields, ~30 ms on 2 threads), over the whole mesh only
   // (not for a cluster task's vertex range), and never for a level-0 sample, so a progressive bake
   // traces each direction as a one-shot bake does.
   bool nearField = true;
