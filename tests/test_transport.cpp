@@ -264,6 +264,36 @@ VisibilityOptions levelOptions(int level) {
 
 }  // namespace
 
+TEST_CASE("the trace's blocks in spatial order give the rows of blocks in vertex order", "[transport]") {
+  // computeVisibility hands its blocks the vertices in scene.spatialOrder and the join puts every
+  // row back at its vertex: the same I, mask, straddle lists and A as blocks of consecutive
+  // vertices (no order), one-shot and reusing a parent level. A reversed order as well, so a
+  // join that kept the blocks' order would fail.
+  SceneData s = sphereOnPlane(false);
+  SceneBvh bvh(testDevice()->embree(), s);
+  REQUIRE(s.spatialOrder.size() == s.vertexCount());
+  SceneData plain = s, reversed = s;
+  plain.spatialOrder.clear();
+  std::reverse(reversed.spatialOrder.begin(), reversed.spatialOrder.end());
+  VisibilityOptions o = levelOptions(2);
+  Visibility parent = computeVisibility(plain, bvh, o);
+  o.level = 3;
+  for (const Visibility* previous : std::vector<const Visibility*>{nullptr, &parent}) {
+    o.previous = previous;
+    Visibility reference = computeVisibility(plain, bvh, o);
+    REQUIRE(reference.occludedRays > 1000);
+    REQUIRE(reference.A.rows() > 100);
+    for (const SceneData* ordered : {&s, &reversed}) {
+      Visibility v = computeVisibility(*ordered, bvh, o);
+      checkSameVisibility(v, reference);
+      CHECK(v.straddleStart == reference.straddleStart);
+      CHECK(v.straddleCells == reference.straddleCells);
+      CHECK(v.raysTraced == reference.raysTraced);
+      CHECK(v.rowsWithOcclusion == reference.rowsWithOcclusion);
+    }
+  }
+}
+
 TEST_CASE("the dense and the sorted merge of A's rows give the same operator", "[transport]") {
   SceneData s = sphereOnPlane(true);
   SceneBvh bvh(testDevice()->embree(), s);

@@ -453,8 +453,15 @@ Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const 
   }
   const int hitPacketMin = prev ? options.closestHitParentMin : options.closestHitPacketMin;
   // Near fields are found for every vertex at once: not for a cluster task's part of the mesh.
-  const bool nearField = options.nearField && options.level > 0 && options.vertexBegin == 0 && options.vertexEnd >= nv;
+  const bool wholeMesh = options.vertexBegin == 0 && options.vertexEnd >= nv;
+  const bool nearField = options.nearField && options.level > 0 && wholeMesh;
   if (nearField) bvh.prepareNearFields(scene, std::max(1, options.threads));
+  // The blocks take the vertices in the scene's spatial order (a cluster task's range, in index
+  // order): a block's rays then leave from one small part of the surface, and the geometry they
+  // meet stays in cache (bunny, progressive: level-3 trace ~4% and level-4 ~4% faster than
+  // blocks in the file's order). The join puts the rows back in vertex order.
+  const uint32_t* blockOrder = wholeMesh && scene.spatialOrder.size() == nv ? scene.spatialOrder.data() : nullptr;
+  auto vertexAt = [blockOrder](size_t i) { return blockOrder ? size_t(blockOrder[i]) : i; };
 
   auto workBody = [&]() {
     RTCIntersectContext ctx;
@@ -528,22 +535,25 @@ Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const 
       pending.clear();
       reusedHits.clear();
       tracedHits.clear();
-      for (size_t v = v0; v < v1; ++v) {
-        blockNormals[v - v0] = normalOf(v);
-        blockOrigins[v - v0] = bvh.origin(v);
+      for (size_t i = v0; i < v1; ++i) {
+        const size_t v = vertexAt(i);
+        blockNormals[i - v0] = normalOf(v);
+        blockOrigins[i - v0] = bvh.origin(v);
       }
       if (nearField)
-        for (size_t v = v0; v < v1; ++v) {
-          blockNearRadius[v - v0] = bvh.nearRadius(v);
-          blockNearSine[v - v0] = bvh.nearSine(v);
+        for (size_t i = v0; i < v1; ++i) {
+          const size_t v = vertexAt(i);
+          blockNearRadius[i - v0] = bvh.nearRadius(v);
+          blockNearSine[i - v0] = bvh.nearSine(v);
         }
       // 1. Per vertex, classify the cells: below the horizon (no ray), reused from the parent
       // level, or to be traced.
-      for (size_t v = v0; v < v1; ++v) {
+      for (size_t i = v0; i < v1; ++i) {
+        const size_t v = vertexAt(i);
         const Vec3 n = normalOf(v);
         if ((!scene.referenced.empty() && !scene.referenced[v]) || dot(n, n) == 0) continue;
         if (v < rangeBegin || v >= rangeEnd) continue;
-        const uint32_t local = uint32_t(v - v0);
+        const uint32_t local = uint32_t(i - v0);
         const OccludedEntry* pe = nullptr;
         const OccludedEntry* pend = nullptr;
         if (prev) {
@@ -738,8 +748,9 @@ Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const 
       // 3. Per vertex: emit I (sorted by cell: the reused and traced hits are each in (vertex, cell)
       // order), the mask and the row of A.
       size_t ri = 0, ti = 0;
-      for (size_t v = v0; v < v1; ++v) {
-        const uint32_t local = uint32_t(v - v0);
+      for (size_t i = v0; i < v1; ++i) {
+        const size_t v = vertexAt(i);
+        const uint32_t local = uint32_t(i - v0);
         const Vec3 n = normalOf(v);
         uint32_t* mask = vis.occludedMask.data() + v * vis.wordsPerRow;
         uint32_t entries = 0;
@@ -885,7 +896,8 @@ Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const 
 
   // Join the blocks in vertex order.
   Timer mergeTimer;
-  joinBlocks(vis, nv, blocks.size(), [&blocks](size_t i) -> VisibilityBlock& { return blocks[i]; }, options.releaseMemory);
+  joinBlocks(vis, nv, blocks.size(), [&blocks](size_t i) -> VisibilityBlock& { return blocks[i]; }, options.releaseMemory,
+             blockOrder);
   blocks.clear();
   blocks.shrink_to_fit();
   vis.mergeMs = mergeTimer.ms();
@@ -893,7 +905,7 @@ Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const 
 }
 
 void joinBlocks(Visibility& vis, size_t nv, size_t count, const std::function<VisibilityBlock&(size_t)>& block,
-                bool releaseMemory) {
+                bool releaseMemory, const uint32_t* order) {
   size_t totalEntries = 0, totalRows = 0, totalNnz = 0, totalStraddle = 0, totalMask = 0;
   bool masks = count > 0;
   for (size_t i = 0; i < count; ++i) {
@@ -906,15 +918,21 @@ void joinBlocks(Visibility& vis, size_t nv, size_t count, const std::function<Vi
     masks = masks && b.mask.size() == b.entryCount.size() * vis.wordsPerRow;
   }
   if (totalNnz >= 0xffffffffull) fail(PPRT_ERROR_OUT_OF_MEMORY, "IR operator exceeds 2^32 non-zeros; use a lower level");
+  if (order && masks) fail(PPRT_ERROR_INVALID_OPERATION, "visibility blocks in an order carry no masks");
+  // The vertex at position p of the blocks' concatenation.
+  auto vertexAt = [order](size_t p) { return order ? size_t(order[p]) : p; };
   vis.rowStart.assign(nv + 1, 0);
   vis.straddleStart.assign(nv + 1, 0);
-  size_t v = 0;
+  size_t positions = 0;
+  std::vector<size_t> blockStart(count);  // each block's first position
   for (size_t k = 0; k < count; ++k) {
     VisibilityBlock& b = block(k);
-    if (v + b.entryCount.size() > nv) fail(PPRT_ERROR_INVALID_OPERATION, "visibility blocks cover more than the vertices");
-    for (size_t i = 0; i < b.entryCount.size(); ++i, ++v) {
-      vis.rowStart[v + 1] = vis.rowStart[v] + b.entryCount[i];
-      vis.straddleStart[v + 1] = vis.straddleStart[v] + b.straddleCount[i];
+    blockStart[k] = positions;
+    if (positions + b.entryCount.size() > nv) fail(PPRT_ERROR_INVALID_OPERATION, "visibility blocks cover more than the vertices");
+    for (size_t i = 0; i < b.entryCount.size(); ++i, ++positions) {
+      const size_t v = vertexAt(positions);
+      vis.rowStart[v + 1] = b.entryCount[i];
+      vis.straddleStart[v + 1] = b.straddleCount[i];
     }
     vis.A.nnzBeforeMerge += b.A.nnzBeforeMerge;
     vis.raysTraced += b.raysTraced;
@@ -925,14 +943,34 @@ void joinBlocks(Visibility& vis, size_t nv, size_t count, const std::function<Vi
     vis.hitPacketRays += b.hitPacketRays;
     vis.nearFieldRays += b.nearFieldRays;
   }
-  for (; v < nv; ++v) {
-    vis.rowStart[v + 1] = vis.rowStart[v];
-    vis.straddleStart[v + 1] = vis.straddleStart[v];
+  for (size_t v = 0; v < nv; ++v) {
+    vis.rowStart[v + 1] += vis.rowStart[v];
+    vis.straddleStart[v + 1] += vis.straddleStart[v];
+  }
+  // In an order, A's rows go back to vertex order: each vertex's row and where it starts.
+  std::vector<uint32_t> rowOfVertex;
+  if (order) {
+    std::vector<uint32_t> rowLength(nv, UINT32_MAX);
+    for (size_t k = 0; k < count; ++k) {
+      const SparseRows& a = block(k).A;
+      for (size_t r = 0; r < a.rows(); ++r) rowLength[a.rowVertex[r]] = a.rowPtr[r + 1] - a.rowPtr[r];
+    }
+    rowOfVertex.assign(nv, UINT32_MAX);
+    vis.A.rowVertex.reserve(totalRows);
+    vis.A.rowPtr.assign(1, 0);
+    vis.A.rowPtr.reserve(totalRows + 1);
+    for (size_t v = 0; v < nv; ++v) {
+      if (rowLength[v] == UINT32_MAX) continue;
+      rowOfVertex[v] = uint32_t(vis.A.rowVertex.size());
+      vis.A.rowVertex.push_back(uint32_t(v));
+      vis.A.rowPtr.push_back(vis.A.rowPtr.back() + rowLength[v]);
+    }
   }
   // The copies, four arrays taken by two threads, largest first (the join was one core's work while
   // the other idled; two fixed halves left one waiting ~6 ms at level 3): I's entries (and the
   // masks), A's columns (with its row starts), A's values, the straddle lists. Each hands back
   // what it copied as it goes (malloc keeps small freed blocks for reuse; every 16 MiB is returned).
+  // In an order, each vertex's piece is copied to where its row starts.
   auto released = [releaseMemory](size_t& freed, size_t bytes) {
     freed += bytes;
     if (releaseMemory && freed > (size_t(16) << 20)) {
@@ -940,14 +978,33 @@ void joinBlocks(Visibility& vis, size_t nv, size_t count, const std::function<Vi
       freed = 0;
     }
   };
+  // Copies block k's per-vertex pieces of src (sizes[i] for its i-th vertex) to dst at start[vertex].
+  auto scatter = [&](size_t k, const auto* src, auto* dst, const std::vector<uint32_t>& sizes,
+                     const auto& start) {
+    size_t offset = 0;
+    for (size_t i = 0; i < sizes.size(); ++i) {
+      const size_t v = vertexAt(blockStart[k] + i);
+      std::copy(src + offset, src + offset + sizes[i], dst + start[v]);
+      offset += sizes[i];
+    }
+  };
   auto copyEntries = [&] {
-    vis.entries.reserve(totalEntries);
-    if (masks) vis.occludedMask.reserve(totalMask);
     size_t freed = 0;
+    if (order) {
+      vis.entries.resize(totalEntries);
+    } else {
+      vis.entries.reserve(totalEntries);
+      if (masks) vis.occludedMask.reserve(totalMask);
+    }
     for (size_t k = 0; k < count; ++k) {
       VisibilityBlock& b = block(k);
-      vis.entries.insert(vis.entries.end(), b.entries.begin(), b.entries.end());
-      if (masks) vis.occludedMask.insert(vis.occludedMask.end(), b.mask.begin(), b.mask.end());
+      if (order) {
+        // A level whose I nothing reuses counts its entries without storing them (keepEntries).
+        if (!b.entries.empty()) scatter(k, b.entries.data(), vis.entries.data(), b.entryCount, vis.rowStart);
+      } else {
+        vis.entries.insert(vis.entries.end(), b.entries.begin(), b.entries.end());
+        if (masks) vis.occludedMask.insert(vis.occludedMask.end(), b.mask.begin(), b.mask.end());
+      }
       const size_t bytes = b.entries.size() * sizeof(OccludedEntry) + b.mask.size() * 4;
       std::vector<OccludedEntry>().swap(b.entries);
       std::vector<uint32_t>().swap(b.mask);
@@ -955,41 +1012,64 @@ void joinBlocks(Visibility& vis, size_t nv, size_t count, const std::function<Vi
     }
   };
   auto copyStraddles = [&] {
-    vis.straddleCells.reserve(totalStraddle);
     size_t freed = 0;
+    if (order)
+      vis.straddleCells.resize(totalStraddle);
+    else
+      vis.straddleCells.reserve(totalStraddle);
     for (size_t k = 0; k < count; ++k) {
       VisibilityBlock& b = block(k);
-      vis.straddleCells.insert(vis.straddleCells.end(), b.straddleCells.begin(), b.straddleCells.end());
+      if (order)
+        scatter(k, b.straddleCells.data(), vis.straddleCells.data(), b.straddleCount, vis.straddleStart);
+      else
+        vis.straddleCells.insert(vis.straddleCells.end(), b.straddleCells.begin(), b.straddleCells.end());
       const size_t bytes = b.straddleCells.size() * 4;
       std::vector<uint32_t>().swap(b.straddleCells);
       released(freed, bytes);
     }
   };
+  // A's rows of block k (columns or values) to their vertices' rows.
+  auto scatterRows = [&](const SparseRows& a, const auto* src, auto* dst) {
+    for (size_t r = 0; r < a.rows(); ++r)
+      std::copy(src + a.rowPtr[r], src + a.rowPtr[r + 1], dst + vis.A.rowPtr[rowOfVertex[a.rowVertex[r]]]);
+  };
   auto copyColumns = [&] {
-    vis.A.rowVertex.reserve(totalRows);
-    vis.A.rowPtr.reserve(totalRows + 1);
-    vis.A.cols.reserve(totalNnz);
-    if (vis.A.rowPtr.empty()) vis.A.rowPtr.push_back(0);
     size_t freed = 0;
+    if (order) {
+      vis.A.cols.resize(totalNnz);
+    } else {
+      vis.A.rowVertex.reserve(totalRows);
+      vis.A.rowPtr.reserve(totalRows + 1);
+      vis.A.cols.reserve(totalNnz);
+      if (vis.A.rowPtr.empty()) vis.A.rowPtr.push_back(0);
+    }
     for (size_t k = 0; k < count; ++k) {
       VisibilityBlock& b = block(k);
-      const uint32_t base = uint32_t(vis.A.cols.size());
-      vis.A.rowVertex.insert(vis.A.rowVertex.end(), b.A.rowVertex.begin(), b.A.rowVertex.end());
-      for (size_t r = 1; r < b.A.rowPtr.size(); ++r) vis.A.rowPtr.push_back(base + b.A.rowPtr[r]);
-      vis.A.cols.insert(vis.A.cols.end(), b.A.cols.begin(), b.A.cols.end());
-      const size_t bytes = (b.A.cols.size() + b.A.rowVertex.size() + b.A.rowPtr.size()) * 4;
+      if (order) {
+        scatterRows(b.A, b.A.cols.data(), vis.A.cols.data());
+      } else {
+        const uint32_t base = uint32_t(vis.A.cols.size());
+        vis.A.rowVertex.insert(vis.A.rowVertex.end(), b.A.rowVertex.begin(), b.A.rowVertex.end());
+        for (size_t r = 1; r < b.A.rowPtr.size(); ++r) vis.A.rowPtr.push_back(base + b.A.rowPtr[r]);
+        vis.A.cols.insert(vis.A.cols.end(), b.A.cols.begin(), b.A.cols.end());
+      }
+      const size_t bytes = b.A.cols.size() * 4;
       std::vector<uint32_t>().swap(b.A.cols);
-      std::vector<uint32_t>().swap(b.A.rowVertex);
-      std::vector<uint32_t>().swap(b.A.rowPtr);
       released(freed, bytes);
     }
   };
   auto copyValues = [&] {
-    vis.A.vals.reserve(totalNnz);
     size_t freed = 0;
+    if (order)
+      vis.A.vals.resize(totalNnz);
+    else
+      vis.A.vals.reserve(totalNnz);
     for (size_t k = 0; k < count; ++k) {
       VisibilityBlock& b = block(k);
-      vis.A.vals.insert(vis.A.vals.end(), b.A.vals.begin(), b.A.vals.end());
+      if (order)
+        scatterRows(b.A, b.A.vals.data(), vis.A.vals.data());
+      else
+        vis.A.vals.insert(vis.A.vals.end(), b.A.vals.begin(), b.A.vals.end());
       const size_t bytes = b.A.vals.size() * 4;
       std::vector<float>().swap(b.A.vals);
       released(freed, bytes);
@@ -1013,6 +1093,7 @@ void joinBlocks(Visibility& vis, size_t nv, size_t count, const std::function<Vi
   worker();
   helper.join();
   if (error) std::rethrow_exception(error);
+  // Every block's rows (their vertices and starts) are read by both A copies: released at the end.
   for (size_t k = 0; k < count; ++k) block(k) = VisibilityBlock();
   if (releaseMemory) releaseFreedMemory();
   vis.rowsWithOcclusion = 0;

@@ -164,13 +164,15 @@ struct VisibilityBlock {
 };
 
 // Fills vis's rows (vis.level, cells and wordsPerRow set) from `count` blocks that tile the
-// vertices [0, V) in order; block(i) gives the i-th. Each block is emptied once copied and the
+// vertices [0, V) in order; block(i) gives the i-th. With an order, the blocks tile positions
+// 0..V-1 and position p is vertex order[p] (rows still come out in vertex order; blocks carry no
+// masks then). Each block is emptied once copied and the
 // freed memory handed back to the system as the join goes, so the blocks and the whole never
 // coexist in full. Masks are copied only if the blocks carry them (a caller that fills
 // vis.occludedMask itself leaves them empty). Throws OUT_OF_MEMORY past 2^32 non-zeros.
 // releaseMemory false: the freed memory stays with the allocator (VisibilityOptions::releaseMemory).
 void joinBlocks(Visibility& vis, size_t vertices, size_t count, const std::function<VisibilityBlock&(size_t)>& block,
-                bool releaseMemory = true);
+                bool releaseMemory = true, const uint32_t* order = nullptr);
 
 
 Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const VisibilityOptions& options);
