@@ -265,7 +265,7 @@ VisibilityOptions levelOptions(int level) {
 }  // namespace
 
 TEST_CASE("the trace's blocks in spatial order give the rows of blocks in vertex order", "[transport]") {
-  // computeVisibility hands its blocks the vertices in scene.spatialOrder and the join puts every
+  // With spatialBlocks, computeVisibility hands its blocks the vertices in scene.spatialOrder and the join puts every
   // row back at its vertex: the same I, mask, straddle lists and A as blocks of consecutive
   // vertices (no order), one-shot and reusing a parent level. A reversed order as well, so a
   // join that kept the blocks' order would fail.
@@ -276,6 +276,7 @@ TEST_CASE("the trace's blocks in spatial order give the rows of blocks in vertex
   plain.spatialOrder.clear();
   std::reverse(reversed.spatialOrder.begin(), reversed.spatialOrder.end());
   VisibilityOptions o = levelOptions(2);
+  o.spatialBlocks = true;
   Visibility parent = computeVisibility(plain, bvh, o);
   o.level = 3;
   for (const Visibility* previous : std::vector<const Visibility*>{nullptr, &parent}) {

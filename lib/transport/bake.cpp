@@ -611,6 +611,7 @@ BakeResult runBake(const std::shared_ptr<ClDevice>& dev, const std::shared_ptr<c
     // reuses it at once (faulting pages back in cost ~25 ms by level 3); the last level, where the
     // peak comes, starts by handing back what they left and releases as it goes.
     vo.releaseMemory = !o.progressive || level == o.level;
+    vo.spatialBlocks = !vo.releaseMemory;
     if (o.progressive && level == o.level && level > 0) releaseFreedMemory();
     if (cb.live) {
       cb.live->raysTraced = 0;

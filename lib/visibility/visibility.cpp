@@ -456,11 +456,10 @@ Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const 
   const bool wholeMesh = options.vertexBegin == 0 && options.vertexEnd >= nv;
   const bool nearField = options.nearField && options.level > 0 && wholeMesh;
   if (nearField) bvh.prepareNearFields(scene, std::max(1, options.threads));
-  // The blocks take the vertices in the scene's spatial order (a cluster task's range, in index
-  // order): a block's rays then leave from one small part of the surface, and the geometry they
-  // meet stays in cache (bunny, progressive: level-3 trace ~4% and level-4 ~4% faster than
-  // blocks in the file's order). The join puts the rows back in vertex order.
-  const uint32_t* blockOrder = wholeMesh && scene.spatialOrder.size() == nv ? scene.spatialOrder.data() : nullptr;
+  // spatialBlocks: the blocks take the vertices in the scene's spatial order, and the join puts the
+  // rows back in vertex order (see VisibilityOptions).
+  const uint32_t* blockOrder =
+      options.spatialBlocks && wholeMesh && scene.spatialOrder.size() == nv ? scene.spatialOrder.data() : nullptr;
   auto vertexAt = [blockOrder](size_t i) { return blockOrder ? size_t(blockOrder[i]) : i; };
 
   auto workBody = [&]() {

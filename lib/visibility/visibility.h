@@ -128,6 +128,13 @@ struct VisibilityOptions {
   // A progressive bake turns that off for a level before its last: the next level reuses the
   // pages at once, and returning and faulting them back in cost ~25 ms by level 3.
   bool releaseMemory = true;
+  // The blocks take the vertices in the scene's spatial order (whole-mesh traces only; a cluster
+  // task's range stays in index order): a block's rays then leave from one small patch of the
+  // surface and the BVH nodes they visit stay in cache (bunny, level-3 trace 424 -> 406 ms), and
+  // the join puts every row back at its vertex, so the result is the same. A progressive bake
+  // uses it for the levels before its last: at the last, where the peak comes, the scattered join
+  // and the heap it leaves raised the CLI's peak by 8-16 MiB, past 2x the transport.
+  bool spatialBlocks = false;
 };
 
 struct Visibility {
