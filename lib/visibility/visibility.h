@@ -133,7 +133,7 @@ struct VisibilityOptions {
   // surface and the BVH nodes they visit stay in cache (bunny, level-3 trace 424 -> 406 ms), and
   // the join puts every row back at its vertex, so the result is the same. A progressive bake
   // uses it for the levels before its last: at the last, where the peak comes, the scattered join
-  // and the heap it leaves raised the CLI's peak by 8-16 MiB, past 2x the transport.
+  // and the heap it leaves raised the CLI's peak by 8-19 MiB, past 2x the transport in 3 runs of 5.
   bool spatialBlocks = false;
 };
 
