@@ -23,6 +23,9 @@ py="$root/$venv/bin/python"
 # The package exactly as users install it; build-dir keeps the library build between runs.
 "$py" -m pip install -q ./bindings/python -C build-dir="$root/build-python/skbuild"
 # From outside the source tree, so `import pprt` is the installed package.
+# -rs lists every skip with its reason (the data suite when PPRT_DATA_DIR is absent); under
+# PPRT_NO_SKIP=1 the suite's conftest makes a skip a failure, and check-skips.sh says so too.
 cd build-python
-"$py" -m pytest -q -p no:cacheprovider "$root/bindings/python/tests" "$@"
+"$py" -m pytest -q -rs -p no:cacheprovider "$root/bindings/python/tests" "$@" 2>&1 | tee pytest.log
+"$root/scripts/check-skips.sh" pytest.log pytest
 echo "pprt: Python tests passed"

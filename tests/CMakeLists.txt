@@ -1,16 +1,43 @@
+# Where the real data lives for the data suite: $PPRT_DATA_DIR at configure time, else ../shared/data
+# next to the source tree. The core suite never reads it.
+if(DEFINED ENV{PPRT_DATA_DIR})
+  set(PPRT_SUITE_DATA_DIR "$ENV{PPRT_DATA_DIR}")
+else()
+  get_filename_component(PPRT_SUITE_DATA_DIR "${CMAKE_SOURCE_DIR}/../shared/data" ABSOLUTE)
+endif()
+# Runs a data-suite entry, or reports it skipped (exit 77) when the data is absent.
+set(PPRT_DATA_SUITE ${CMAKE_CURRENT_SOURCE_DIR}/data_suite.sh)
+
 find_package(Catch2 REQUIRED)
 add_library(pprt_catch_main STATIC catch_main.cpp)
 target_link_libraries(pprt_catch_main PUBLIC Catch2::Catch2)
+add_library(pprt_test_shapes STATIC shapes.cpp)
+target_link_libraries(pprt_test_shapes PUBLIC pprt_scene PRIVATE OpenMeshCore)
+# OpenMesh's property vectors trip GCC 12's -Wmaybe-uninitialized inside its own headers.
+target_compile_options(pprt_test_shapes PRIVATE ${PPRT_WARNINGS} -Wno-maybe-uninitialized)
 add_library(pprt_test_support STATIC support.cpp)
-target_link_libraries(pprt_test_support PUBLIC pprt_scene pprt_catch_main)
-target_compile_definitions(pprt_test_support PRIVATE PPRT_TEST_DATA_DIR="${CMAKE_SOURCE_DIR}/../shared/data")
+target_link_libraries(pprt_test_support PUBLIC pprt_test_shapes pprt_catch_main)
+# The CLI tests' mesh maker (tests/make_mesh.cpp): bakes files the suite wrote itself.
+add_executable(pprt-test-mesh make_mesh.cpp)
+target_link_libraries(pprt-test-mesh PRIVATE pprt_test_shapes)
+target_compile_options(pprt-test-mesh PRIVATE ${PPRT_WARNINGS})
+target_compile_definitions(pprt_test_support PRIVATE PPRT_TEST_DATA_DIR="${PPRT_SUITE_DATA_DIR}")
 
-# Every tests/test_*.cpp is one Catch2 executable and one ctest entry. test_<module>*.cpp links only
-# that stage's module (pprt_sphere, pprt_scene, pprt_envmap, pprt_io) when one exists, else
-# everything (pprt_core), so numeric tests reach the stages directly.
+# Every tests/test_*.cpp is one Catch2 executable. test_<module>*.cpp links only that stage's module
+# (pprt_sphere, pprt_scene, pprt_envmap, pprt_io) when one exists, else everything (pprt_core), so
+# numeric tests reach the stages directly. Each executable gives two ctest entries:
+#   <name>        the cases not tagged [data]: the core suite, which makes everything it reads;
+#   <name>_data   the cases tagged [data], which read the public files under PPRT_DATA_DIR: reported
+#                 skipped by ctest (SKIP_RETURN_CODE 77) when that folder is absent (label "data").
+# Cases tagged [no-sanitizer] measure what a sanitizer changes (RSS, address-space limits) and are
+# left out of PPRT_SANITIZE builds, which list them (scripts/test-sanitizers.sh prints the list).
 file(GLOB PPRT_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/test_*.cpp)
+set(PPRT_SANITIZER_EXCLUDED "")
 foreach(src ${PPRT_TEST_SOURCES})
   get_filename_component(name ${src} NAME_WE)
+  if(name STREQUAL "test_cluster" AND NOT TARGET pprt_cluster)
+    continue()  # the cluster layer is not built (PPRT_BUILD_CLUSTER=OFF)
+  endif()
   string(REGEX REPLACE "^test_([a-z]+).*" "pprt_\\1" module ${name})
   if(NOT TARGET ${module} OR module STREQUAL "pprt_core")
     set(module pprt_core)
@@ -18,32 +45,63 @@ foreach(src ${PPRT_TEST_SOURCES})
   add_executable(${name} ${src})
   target_link_libraries(${name} PRIVATE ${module} pprt_test_support)
   target_compile_options(${name} PRIVATE ${PPRT_WARNINGS})
-  target_compile_definitions(${name} PRIVATE PPRT_TEST_DATA_DIR="${CMAKE_SOURCE_DIR}/../shared/data"
+  target_compile_definitions(${name} PRIVATE PPRT_TEST_DATA_DIR="${PPRT_SUITE_DATA_DIR}"
     PPRT_TESTS_DIR="${CMAKE_CURRENT_SOURCE_DIR}" PPRT_BINARY_DIR="${CMAKE_BINARY_DIR}")
-  add_test(NAME ${name} COMMAND ${name})
-  set_tests_properties(${name} PROPERTIES ENVIRONMENT "POCL_MAX_PTHREAD_COUNT=2" TIMEOUT 600)
+  file(READ ${src} body)
+  set(core_spec "~[data]")
+  if(PPRT_SANITIZE AND body MATCHES "\\[no-sanitizer\\]")
+    string(APPEND core_spec "~[no-sanitizer]")
+    list(APPEND PPRT_SANITIZER_EXCLUDED "${name} [no-sanitizer]")
+  endif()
+  set(env "POCL_MAX_PTHREAD_COUNT=2;PPRT_DATA_DIR=${PPRT_SUITE_DATA_DIR}")
+  add_test(NAME ${name} COMMAND ${name} "${core_spec}")
+  set_tests_properties(${name} PROPERTIES ENVIRONMENT "${env}" TIMEOUT 600 LABELS core)
+  if(body MATCHES "\\[data\\]")
+    set(data_spec "[data]")
+    if(PPRT_SANITIZE)
+      string(APPEND data_spec "~[no-sanitizer]")
+    endif()
+    add_test(NAME ${name}_data COMMAND bash ${PPRT_DATA_SUITE} $<TARGET_FILE:${name}> "${data_spec}")
+    set_tests_properties(${name}_data PROPERTIES ENVIRONMENT "${env}" TIMEOUT 600 LABELS data SKIP_RETURN_CODE 77)
+  endif()
 endforeach()
-
 # pprt.h must be valid C99 on its own.
 add_library(pprt_api_c99 OBJECT api_c99.c)
 target_include_directories(pprt_api_c99 PRIVATE ${CMAKE_SOURCE_DIR}/include ${CMAKE_BINARY_DIR}/include)
 set_target_properties(pprt_api_c99 PROPERTIES C_STANDARD 99 C_STANDARD_REQUIRED ON C_EXTENSIONS OFF)
 target_compile_options(pprt_api_c99 PRIVATE -Wall -Wextra -pedantic -Werror)
 
-# CLI end-to-end and install tests are shell scripts under tests/. They read real data from
-# $PPRT_DATA_DIR at test time, defaulting to ../shared/data next to the source tree.
-if(DEFINED ENV{PPRT_DATA_DIR})
-  set(PPRT_SHELL_DATA_DIR "$ENV{PPRT_DATA_DIR}")
-else()
-  get_filename_component(PPRT_SHELL_DATA_DIR "${CMAKE_SOURCE_DIR}/../shared/data" ABSOLUTE)
-endif()
+# CLI end-to-end and install tests are shell scripts: tests/cli_*.sh make the meshes they bake
+# (pprt-test-mesh, tests/make_mesh.cpp) and belong to the core suite; tests/data/cli_*.sh run on the real data and
+# are skipped like the [data] cases when it is absent.
 set(PPRT_SHELL_TESTS "")
+set(PPRT_SHELL_DATA_TESTS "")
 if(TARGET pprt_cli)
   file(GLOB PPRT_SHELL_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/cli_*.sh)
+  file(GLOB PPRT_SHELL_DATA_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/data/cli_*.sh)
 endif()
+set(PPRT_SHELL_ENV "PPRT_BIN=$<TARGET_FILE_DIR:pprt_cli>;PPRT_TEST_MESH=$<TARGET_FILE:pprt-test-mesh>;PPRT_SOURCE_DIR=${CMAKE_SOURCE_DIR};PPRT_BUILD_DIR=${CMAKE_BINARY_DIR};POCL_MAX_PTHREAD_COUNT=2;PPRT_DATA_DIR=${PPRT_SUITE_DATA_DIR}")
 foreach(script ${PPRT_SHELL_TESTS})
   get_filename_component(name ${script} NAME_WE)
+  if(name STREQUAL "cli_cluster" AND NOT TARGET pprt-cluster)
+    continue()  # PPRT_BUILD_CLUSTER=OFF
+  endif()
+  if(name STREQUAL "cli_install" AND PPRT_SANITIZE)
+    # An instrumented libpprt cannot be linked into examples/minimal.c without the sanitizer runtime.
+    list(APPEND PPRT_SANITIZER_EXCLUDED "cli_install")
+    continue()
+  endif()
   add_test(NAME ${name} COMMAND bash ${script})
-  set_tests_properties(${name} PROPERTIES TIMEOUT 900 ENVIRONMENT
-    "PPRT_BIN=$<TARGET_FILE_DIR:pprt_cli>;PPRT_SOURCE_DIR=${CMAKE_SOURCE_DIR};PPRT_BUILD_DIR=${CMAKE_BINARY_DIR};POCL_MAX_PTHREAD_COUNT=2;PPRT_DATA_DIR=${PPRT_SHELL_DATA_DIR}")
+  set_tests_properties(${name} PROPERTIES TIMEOUT 900 LABELS core ENVIRONMENT "${PPRT_SHELL_ENV}")
 endforeach()
+foreach(script ${PPRT_SHELL_DATA_TESTS})
+  get_filename_component(name ${script} NAME_WE)
+  add_test(NAME ${name}_data COMMAND bash ${PPRT_DATA_SUITE} bash ${script})
+  set_tests_properties(${name}_data PROPERTIES TIMEOUT 900 LABELS data SKIP_RETURN_CODE 77 ENVIRONMENT "${PPRT_SHELL_ENV}")
+endforeach()
+
+if(PPRT_SANITIZER_EXCLUDED)
+  string(REPLACE ";" ", " excluded "${PPRT_SANITIZER_EXCLUDED}")
+  message(STATUS "pprt: cases left out of this sanitizer build: ${excluded}")
+  file(WRITE ${CMAKE_BINARY_DIR}/sanitizer-excluded.txt "${excluded}\n")
+endif()

@@ -1,18 +1,29 @@
 #!/usr/bin/env bash
-# End to end through the CLI: bake + relight a real mesh, the report, progressive per-level files,
-# and bad input: a clear message naming the file, a non-zero exit, and no output left behind.
+# End to end through the CLI: bake + relight a mesh, the report, progressive per-level files, and
+# bad input: a clear message naming the file, a non-zero exit, and no output left behind.
+# The mesh is one the suite writes (a bumpy sphere on a plane, tests/make_mesh.cpp) lit by a cross
+# written by tests/make_corpus.py; tests/data/cli_bake.sh runs the same checks on the bunny and a
+# real probe through PPRT_CLI_MESH and PPRT_CLI_ENV.
 set -euo pipefail
 trap 'echo "cli_bake.sh: failed at line $LINENO: $BASH_COMMAND" >&2' ERR
 pprt="$PPRT_BIN/pprt"
-data="${PPRT_DATA_DIR:?PPRT_DATA_DIR must point at the shared data}"
 work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
 cd "$work"
 
 fail() { echo "FAIL: $*"; exit 1; }
 
-# A real mesh, one level, relit under a real probe.
-"$pprt" bake "$data/meshes/bun_zipper_res4.ply" --level 2 --bounces 2 -o T.pprt --env "$data/envmaps/rnl_cross.hdr" \
+mesh="${PPRT_CLI_MESH:-}"
+if [ -z "$mesh" ]; then
+  mesh="$work/bumpy.ply"
+  "${PPRT_TEST_MESH:?}" bumpy:2 "$mesh"
+fi
+env="${PPRT_CLI_ENV:-${PPRT_SOURCE_DIR:?}/tests/corpus/good/latlong.hdr}"
+vertices=$(grep -a -m1 '^element vertex' "$mesh" | awk '{print $3}')
+[ -n "$vertices" ] || fail "cannot read the vertex count of $mesh"
+
+# One level, relit under a map.
+"$pprt" bake "$mesh" --level 2 --bounces 2 -o T.pprt --env "$env" \
   --radiance-out radiance.ply --report report.json > bake.log
 grep -q "vertices" bake.log || fail "no report printed"
 grep -q "rays traced" bake.log || fail "no ray count in the report"
@@ -21,7 +32,7 @@ grep -q "peak RSS" bake.log || fail "no peak memory in the report"
 test -s T.pprt || fail "no transport written"
 head -c 200 radiance.ply | grep -q "property float red" || fail "radiance PLY lacks red"
 head -c 400 radiance.ply | grep -q "property float nx" || fail "radiance PLY lacks nx"
-head -c 200 radiance.ply | grep -q "element vertex 453" || fail "radiance PLY vertex count"
+head -c 200 radiance.ply | grep -q "element vertex $vertices\$" || fail "radiance PLY vertex count (want $vertices)"
 python3 -c "import json,sys; r=json.load(open('report.json')); assert r['levels'][0]['cells']==96" || fail "JSON report"
 
 # relight from the saved transport gives a PLY too.
@@ -29,7 +40,7 @@ python3 -c "import json,sys; r=json.load(open('report.json')); assert r['levels'
 test -s white.ply || fail "relight wrote nothing"
 
 # Progressive: one file per level, atomically named.
-"$pprt" bake "$data/meshes/bun_zipper_res4.ply" --progressive --level 2 --bounces 1 -o P.pprt --env sky -q
+"$pprt" bake "$mesh" --progressive --level 2 --bounces 1 -o P.pprt --env sky -q
 for r in 0 1 2; do test -s "P.L$r.pprt" || fail "missing P.L$r.pprt"; test -s "radiance.L$r.ply" || fail "missing radiance.L$r.ply"; done
 
 # Bad input: each gives a message naming the file and leaves no output.
@@ -49,7 +60,7 @@ printf 'ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty floa
 expect_error "range.ply" "$pprt" bake range.ply -o out.pprt
 printf 'ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\nelement face 0\nproperty list uchar int vertex_indices\nend_header\n0 0 0\n1 0 0\n0 1 0\n' > noface.ply
 expect_error "noface.ply" "$pprt" bake noface.ply -o out.pprt
-expect_error "nothere.exr" "$pprt" bake "$data/meshes/bun_zipper_res4.ply" --level 0 -o out.pprt --env nothere.exr
+expect_error "nothere.exr" "$pprt" bake "$mesh" --level 0 -o out.pprt --env nothere.exr
 echo "this is not an image" > notexr.exr
 expect_error "notexr.exr" "$pprt" relight T.pprt --env notexr.exr -o out.ply
 python3 - <<'PY'

@@ -8,8 +8,9 @@ set -euo pipefail
 trap 'echo "cli_cluster.sh: failed at line $LINENO: $BASH_COMMAND" >&2' ERR
 pprt="$PPRT_BIN/pprt"
 cluster="${PPRT_BUILD_DIR:?}/apps/pprt-cluster/pprt-cluster"
-if [ ! -x "$cluster" ]; then echo "cli_cluster: pprt-cluster not built (PPRT_BUILD_CLUSTER=OFF); skipped"; exit 0; fi
-if ! command -v mpiexec > /dev/null; then echo "cli_cluster: no mpiexec; skipped"; exit 0; fi
+# Registered only where pprt-cluster is built (tests/CMakeLists.txt); MPICH's mpiexec is a dependency.
+if [ ! -x "$cluster" ]; then echo "FAIL: no pprt-cluster at $cluster"; exit 1; fi
+if ! command -v mpiexec > /dev/null; then echo "FAIL: no mpiexec on PATH (scripts/install-deps.sh installs MPICH)"; exit 1; fi
 work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
 cd "$work"

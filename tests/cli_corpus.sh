@@ -10,7 +10,8 @@ src="${PPRT_SOURCE_DIR:?PPRT_SOURCE_DIR must point at the source tree}"
 corpus="$src/tests/corpus"
 [ -x "$pprt" ] || { echo "FAIL: no pprt binary at $pprt"; exit 1; }
 work=$(mktemp -d)
-trap 'rm -rf "$work"' EXIT
+meshes=$(mktemp -d)  # inputs made here, outside the folder checked for leftovers
+trap 'rm -rf "$work" "$meshes"' EXIT
 cd "$work"
 
 failures=0
@@ -81,8 +82,8 @@ done < "$corpus/MANIFEST"
 [ $n -ge 100 ] || fail "only $n corpus cases"
 
 # Resource limits: a bake above --max-memory is refused up front with its estimate, and writes nothing.
-data="${PPRT_DATA_DIR:-$src/../shared/data}"
-expect_failure "" "MiB, above the budget" "$pprt" bake "$data/meshes/bun_zipper_res4.ply" \
+"${PPRT_TEST_MESH:?}" bumpy:2 "$meshes/bumpy.ply" || fail "cannot write the test mesh"
+expect_failure "" "MiB, above the budget" "$pprt" bake "$meshes/bumpy.ply" \
   --level 4 --max-memory 0.001 -o out.pprt --env sky --radiance-out out.ply -q
 if [ $failures -ne 0 ]; then echo "cli_corpus: $failures failures over $n cases"; exit 1; fi
 echo "cli_corpus: all $n corpus cases failed cleanly"

@@ -1,11 +1,11 @@
 #!/usr/bin/env bash
 # pprt render / render --levels / env end to end: a small mesh baked progressively, the pictures are
 # valid PNGs (and EXR) of the expected sizes, and failures (a bad environment, a missing level)
-# exit non-zero and leave no output.
+# exit non-zero and leave no output. The mesh is one the suite writes and the map a fixture of
+# tests/make_corpus.py; tests/data/cli_render.sh runs it on the bunny under Grace Cathedral.
 set -euo pipefail
 trap 'echo "cli_render.sh: failed at line $LINENO: $BASH_COMMAND" >&2' ERR
 pprt="$PPRT_BIN/pprt"
-data="${PPRT_DATA_DIR:-$PPRT_SOURCE_DIR/../shared/data}"
 work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
 
@@ -35,36 +35,12 @@ print(w, h)
 PY
 }
 
-if [ -f "$data/meshes/bun_zipper_res4.ply" ]; then
-  mesh="$data/meshes/bun_zipper_res4.ply"
-else
-  # A procedural mesh when the data set is absent: an octahedron on a floor.
-  mesh="$work/mesh.obj"
-  cat > "$mesh" <<'OBJ'
-v 1 1 0
-v -1 1 0
-v 0 2 0
-v 0 0 0
-v 0 1 1
-v 0 1 -1
-v -3 -0.01 -3
-v 3 -0.01 -3
-v 3 -0.01 3
-v -3 -0.01 3
-f 1 3 5
-f 3 2 5
-f 2 4 5
-f 4 1 5
-f 3 1 6
-f 2 3 6
-f 4 2 6
-f 1 4 6
-f 7 10 9
-f 7 9 8
-OBJ
+mesh="${PPRT_CLI_MESH:-}"
+if [ -z "$mesh" ]; then
+  mesh="$work/mesh.ply"
+  "${PPRT_TEST_MESH:?}" bumpy:2 "$mesh"
 fi
-env="constant:0.4,0.6,0.9"
-[ -f "$data/envmaps/grace_cross.hdr" ] && env="$data/envmaps/grace_cross.hdr"
+env="${PPRT_CLI_ENV:-$PPRT_SOURCE_DIR/tests/corpus/good/latlong.hdr}"
 
 "$pprt" bake "$mesh" --progressive --level 2 -o "$work/T.pprt" -q
 for r in 0 1 2; do test -f "$work/T.L$r.pprt"; done

@@ -1,15 +1,20 @@
 #!/usr/bin/env bash
 # A progressive bake killed with a real signal mid-way resumes from its last completed level and
 # ends with the same result as an uninterrupted bake; no torn file is ever left under a final name.
+# The mesh: a bumpy sphere on a plane (10,867 vertices) the suite writes, or PPRT_CLI_MESH
+# (tests/data/cli_resume.sh: the bunny's res2).
 set -euo pipefail
 trap 'echo "cli_resume.sh: failed at line $LINENO: $BASH_COMMAND" >&2' ERR
 pprt="$PPRT_BIN/pprt"
-data="${PPRT_DATA_DIR:?}"
-mesh="$data/meshes/bun_zipper_res2.ply"
 work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
 cd "$work"
 fail() { echo "FAIL: $*"; exit 1; }
+mesh="${PPRT_CLI_MESH:-}"
+if [ -z "$mesh" ]; then
+  mesh="$work/bumpy.ply"
+  "${PPRT_TEST_MESH:?}" bumpy:5 "$mesh" --binary
+fi
 
 # Reference: an uninterrupted progressive bake.
 "$pprt" bake "$mesh" --progressive --level 4 --bounces 2 -o ref.pprt -q

@@ -7,20 +7,28 @@
 #     name is a complete file (`pprt relight` reads the .pprt, `pprt bake` reads the PLY back).
 #  3. SIGKILL of a progressive bake: every per-level file left is complete.
 #  4. SIGINT and SIGTERM during the trace: exit status 130, no output, no temporary.
+# Every check must have something to check: a bake that ended before its kill must have succeeded
+# and written its outputs, and the same bake run to the end is checked too.
+# The mesh: a bumpy sphere on a plane (10,867 vertices) the suite writes, or PPRT_CLI_MESH
+# (tests/data/cli_signals.sh: the bunny's res2).
 set -uo pipefail
 pprt="$PPRT_BIN/pprt"
-data="${PPRT_DATA_DIR:?PPRT_DATA_DIR must point at the shared data}"
-mesh="$data/meshes/bun_zipper_res2.ply"
 [ -x "$pprt" ] || { echo "FAIL: no pprt binary at $pprt"; exit 1; }
-[ -f "$mesh" ] || { echo "FAIL: missing $mesh"; exit 1; }
 work=$(mktemp -d)
+meshes=$(mktemp -d)
 pids=()
 cleanup() {
   for p in "${pids[@]}"; do kill -KILL "$p" 2> /dev/null || true; done
-  rm -rf "$work"
+  rm -rf "$work" "$meshes"
 }
 trap cleanup EXIT
 cd "$work"
+mesh="${PPRT_CLI_MESH:-}"
+if [ -z "$mesh" ]; then
+  mesh="$meshes/bumpy.ply"  # outside the folder whose every file is checked
+  "${PPRT_TEST_MESH:?}" bumpy:5 "$mesh" --binary || { echo "FAIL: cannot write the test mesh"; exit 1; }
+fi
+[ -f "$mesh" ] || { echo "FAIL: missing $mesh"; exit 1; }
 
 failures=0
 fail() { echo "FAIL: $*"; failures=$((failures + 1)); }
@@ -28,16 +36,19 @@ fail() { echo "FAIL: $*"; failures=$((failures + 1)); }
 valid_pprt() { timeout 60 "$pprt" relight "$1" --env constant:1,1,1 -o check.ply -q > check.log 2>&1; local rc=$?; rm -f check.ply; return $rc; }
 valid_ply() { timeout 60 "$pprt" bake "$1" --level 0 --bounces 0 -o check.pprt -q > check.log 2>&1; local rc=$?; rm -f check.pprt; return $rc; }
 
-# Checks every final-name output in the folder, then empties it.
+# Checks every final-name output in the folder, then empties it; counts the files checked.
+checked=0
 check_outputs() {  # check_outputs <what>
   local f
   for f in *.pprt; do
     [ -e "$f" ] || continue
     valid_pprt "$f" || { fail "$1: torn $f ($(cat check.log))"; }
+    checked=$((checked + 1))
   done
   for f in *.ply; do
     [ -e "$f" ] || continue
     valid_ply "$f" || { fail "$1: torn $f ($(cat check.log))"; }
+    checked=$((checked + 1))
   done
   rm -rf -- ./* 2> /dev/null || true
 }
@@ -72,16 +83,30 @@ else
 fi
 check_outputs "kill during write"
 
-# 2. Killed at several points of a bake that also writes a radiance PLY.
-for delay in 0.3 1 2 3 4 5 6 8; do
+# 2. Killed at several points of a bake that also writes a radiance PLY. A bake that ended before
+# its kill must have succeeded with both outputs; the last run is not killed and is checked too.
+killed=0
+for delay in 0.3 1 2 3 4 5 6 8 end; do
   "$pprt" bake "$mesh" --level 4 --bounces 2 -o T.pprt --env sky --radiance-out R.ply -q &
   pid=$!
   pids+=("$pid")
-  sleep "$delay"
-  kill -KILL "$pid" 2> /dev/null
-  wait "$pid" 2> /dev/null
+  if [ "$delay" = end ]; then
+    wait "$pid"
+    rc=$?
+  else
+    sleep "$delay"
+    if kill -KILL "$pid" 2> /dev/null; then killed=$((killed + 1)); fi
+    wait "$pid" 2> /dev/null
+    rc=$?
+  fi
+  if [ $rc -ne 137 ]; then  # not killed: it finished on its own
+    [ $rc -eq 0 ] || fail "bake (delay $delay) failed on its own with status $rc"
+    [ -e T.pprt ] && [ -e R.ply ] || fail "bake (delay $delay) succeeded without writing T.pprt and R.ply"
+  fi
   check_outputs "SIGKILL after ${delay}s"
 done
+[ $killed -ge 1 ] || fail "no bake was still running at its kill: the kills tested nothing"
+[ $checked -ge 2 ] || fail "only $checked outputs were checked"
 
 # 3. A progressive bake killed part-way: the per-level files present are complete.
 "$pprt" bake "$mesh" --progressive --level 4 --bounces 2 -o P.pprt -q &

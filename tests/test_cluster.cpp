@@ -3,7 +3,6 @@
 // and the threshold model's sanity. The MPI runs themselves are in tests/cli_cluster.sh.
 #include <catch2/catch.hpp>
 
-#ifdef PPRT_HAVE_CLUSTER
 #include <algorithm>
 #include <cstring>
 #include <numeric>
@@ -322,6 +321,3 @@ TEST_CASE("threshold model: costs move the predictions the right way; the foreca
   CHECK(f.chunkBounces == Approx(24 * 3));
 }
 
-#else
-TEST_CASE("cluster layer not built (PPRT_BUILD_CLUSTER=OFF)", "[cluster]") { SUCCEED("skipped"); }
-#endif

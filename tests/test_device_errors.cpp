@@ -21,14 +21,6 @@
 #include "pprt/pprt.h"
 #include "support.h"
 
-#if defined(__SANITIZE_ADDRESS__)
-#define PPRT_TEST_ASAN 1
-#elif defined(__has_feature)
-#if __has_feature(address_sanitizer)
-#define PPRT_TEST_ASAN 1
-#endif
-#endif
-
 namespace {
 
 std::string lastMessage(PPRTDevice dev) {
@@ -107,23 +99,20 @@ TEST_CASE("no OpenCL platform gives UNSUPPORTED_DEVICE", "[device]") {
     return result(e, nullptr);
   });
   INFO(out);
-  if (out.rfind("PPRT_ERROR_NONE", 0) == 0) {
-    WARN("the OpenCL ICD loader ignores OCL_ICD_VENDORS here: not checked");
-    return;
-  }
+  INFO("ocl-icd (Debian's OpenCL ICD loader, a dependency) reads its vendors from OCL_ICD_VENDORS only");
+  REQUIRE(out.rfind("PPRT_ERROR_NONE", 0) != 0);
   CHECK(out.rfind("PPRT_ERROR_UNSUPPORTED_DEVICE", 0) == 0);
   CHECK(out.find("no OpenCL platform") != std::string::npos);
 }
 
-TEST_CASE("an allocation failure gives OUT_OF_MEMORY", "[device]") {
-#ifdef PPRT_TEST_ASAN
-  WARN("AddressSanitizer reserves the address space: RLIMIT_AS cannot be used");
-  return;
-#endif
-  // RGB bunny (res2) at level 4: the trace needs ~35 MiB, the transport 144 MiB in one clCreateBuffer.
+// AddressSanitizer reserves terabytes of address space up front, so RLIMIT_AS cannot be used under
+// it: [no-sanitizer].
+TEST_CASE("an allocation failure gives OUT_OF_MEMORY", "[device][no-sanitizer]") {
+  // An RGB bumpy sphere (10,242 vertices) at level 4: the transport is 180 MiB in one clCreateBuffer.
   // With the address space limited to what the process has plus 80 MiB, the transport cannot be
   // allocated; the budget check is disabled (max_memory huge) so the allocation is really attempted.
-  const std::string mesh = pprt_test::dataFile("meshes/bun_zipper_res2.ply");
+  const std::string mesh = pprt_test::tempDir() + "/bumpy.ply";
+  pprt_test::writeMesh(pprt_test::bumpy(5, false), mesh, /*binary=*/true);
   std::string out = inChild([&] {
     PPRTDevice dev = nullptr;
     PPRTScene scene = nullptr;

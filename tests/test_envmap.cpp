@@ -1,7 +1,8 @@
-// Environment maps (lib/envmap, DESIGN §3, SOURCES.md §2): loaders and their errors, the direction
-// conventions of every layout (checked against OpenEXR's ImfEnvmap.h where it has one), rotation,
-// and the projection onto cells: constants stay constant, total power is the texel integral, levels
-// nest, and one probe stored in different layouts projects alike.
+// Environment maps (lib/envmap): loaders and their errors, the direction conventions of every layout
+// (checked against OpenEXR's ImfEnvmap.h where it has one), rotation, and the projection onto
+// cells: constants stay constant, total power is the texel integral, levels nest. The core cases
+// write their maps here with OpenEXR, stb and PFM; the [data] cases read the public probes
+// (SOURCES.md §2): power on every data map, and one probe in different layouts projects alike.
 #include <catch2/catch.hpp>
 
 #include <algorithm>
@@ -577,7 +578,36 @@ TEST_CASE("loaders read orientation and channels right", "[envmap]") {
   writeBytes(dir + "/grey.pfm", pf);
   const EnvironmentMap grey = loadEnvironment(dir + "/grey.pfm", "latlong");
   CHECK(grey.rgb == std::vector<float>{1, 1, 1, 2, 2, 2, 0.25f, 0.25f, 0.25f, 4, 4, 4});
-  // The data files: layouts from attributes and aspect ratios.
+}
+
+TEST_CASE("layouts come from the envmap attribute and the aspect ratio, or are forced", "[envmap]") {
+  // Every layout written with the real libraries: OpenEXR (with and without the envmap attribute),
+  // stb's RGBE writer and PFM.
+  const std::string dir = pprt_test::tempDir();
+  const std::vector<float> cross = filled(48, 64, 1, 2, 3);
+  writeExr(dir + "/ll.exr", 64, 32, filled(64, 32, 1, 2, 3), Imf::ENVMAP_LATLONG);
+  writeExr(dir + "/ll_plain.exr", 64, 32, filled(64, 32, 1, 2, 3));
+  writeExr(dir + "/cube.exr", 16, 96, filled(16, 96, 1, 2, 3), Imf::ENVMAP_CUBE);
+  REQUIRE(stbi_write_hdr((dir + "/ll.hdr").c_str(), 64, 32, 3, filled(64, 32, 1, 2, 3).data()));
+  REQUIRE(stbi_write_hdr((dir + "/cross.hdr").c_str(), 48, 64, 3, cross.data()));
+  REQUIRE(stbi_write_hdr((dir + "/probe.hdr").c_str(), 40, 40, 3, filled(40, 40, 1, 2, 3).data()));
+  writePfm(dir + "/ll.pfm", 40, 20, filled(40, 20, 1, 2, 3));
+  const std::pair<const char*, EnvLayout> files[] = {
+      {"ll.exr", EnvLayout::LatLong}, {"ll_plain.exr", EnvLayout::LatLong}, {"cube.exr", EnvLayout::Cube},
+      {"ll.hdr", EnvLayout::LatLong}, {"cross.hdr", EnvLayout::Cross},      {"probe.hdr", EnvLayout::Probe},
+      {"ll.pfm", EnvLayout::LatLong}};
+  for (const auto& f : files) {
+    INFO(f.first);
+    CHECK(loadEnvironment(dir + "/" + f.first).layout == f.second);
+  }
+  const EnvironmentMap c = loadEnvironment(dir + "/cross.hdr");
+  CHECK(c.width == 48);
+  CHECK(c.height == 64);
+  CHECK(loadEnvironment(dir + "/cross.hdr", "latlong").layout == EnvLayout::LatLong);
+  CHECK(loadEnvironment(dir + "/probe.hdr", "latlong").layout == EnvLayout::LatLong);
+}
+
+TEST_CASE("the data maps' layouts come from their attributes and aspect ratios", "[envmap][data]") {
   CHECK(loadEnvironment(dataMap("OrientationCube.exr")).layout == EnvLayout::Cube);
   CHECK(loadEnvironment(dataMap("rnl_probe.hdr")).layout == EnvLayout::Probe);
   const EnvironmentMap cross = loadEnvironment(dataMap("rnl_cross.hdr"));
@@ -611,8 +641,10 @@ TEST_CASE("unused texels are never read: cross caption, probe corners", "[envmap
     }
     CHECK(differ == 0);
   }
-  // The real files: the caption is in the unused cell (rows 965-1020, cols 519-763) and outside the
-  // disc; no lookup may ever return it, and the probe's back pole is finite.
+}
+
+TEST_CASE("the real probe: no lookup returns its caption, and its back pole is finite", "[envmap][data]") {
+  // The caption is in the unused cell (rows 965-1020, cols 519-763) and outside the disc.
   const EnvironmentMap probe = loadEnvironment(dataMap("rnl_probe.hdr"));
   for (const Vec3& d : {Vec3{0, 0, 1}, Vec3{1e-9, 0, 1}, Vec3{0, -1e-7, 1}}) {
     const auto v = lookupEnvironment(probe, normalize(d));

@@ -3,7 +3,9 @@
 // above max_memory (default 80% of physical memory). The estimate must be close to the real peak:
 // each bake runs in a forked child (no device exists in this process before the fork) that measures
 // its RSS before the bake and its peak RSS (VmHWM, reset through /proc/self/clear_refs) after it,
-// and the increase must be within 25% of the report's memory_estimate_bytes.
+// and the increase must be within 25% of the report's memory_estimate_bytes. The meshes are the
+// suite's bumpy spheres on a ground plane, written to PLY here, sized like the bunny's versions
+// (bumpy(5): 10,867 vertices, res2 has 8,171; bumpy(4): 3,187, res3 has 1,889; bumpy(7): 164,467).
 #include <catch2/catch.hpp>
 
 #include <sys/wait.h>
@@ -19,16 +21,9 @@
 #include "core/sysinfo.h"
 #include "pprt/pprt.h"
 #include "scene/scene.h"
+#include "shapes.h"
 #include "support.h"
 #include "transport/bake.h"
-
-#if defined(__SANITIZE_ADDRESS__)
-#define PPRT_TEST_ASAN 1
-#elif defined(__has_feature)
-#if __has_feature(address_sanitizer)
-#define PPRT_TEST_ASAN 1
-#endif
-#endif
 
 namespace {
 
@@ -119,56 +114,67 @@ Measured measureBake(const std::string& mesh, int level, bool progressive, bool 
   return m;
 }
 
+std::string writeBumpy(int subdivisions) {
+  const std::string path = pprt_test::tempDir() + "/bumpy" + std::to_string(subdivisions) + ".ply";
+  pprt_test::writeMesh(pprt_test::bumpy(subdivisions, true), path, /*binary=*/true);
+  return path;
+}
+
+// What a measured configuration is: which mesh, how it is baked.
+struct Config {
+  std::string mesh;
+  int level;
+  bool progressive, rgb;
+  int overlap;
+};
+
+void checkEstimate(const Config& c) {
+  Measured m = measureBake(c.mesh, c.level, c.progressive, c.rgb, c.overlap);
+  INFO("the peak RSS is reset through /proc/self/clear_refs (Linux 4.0 and later)");
+  REQUIRE(m.ok != -1);
+  REQUIRE(m.ok == 1);
+  const double used = double(m.peak - m.before);
+  INFO(c.mesh << " level " << c.level << (c.progressive ? " progressive" : "") << (c.rgb ? " rgb" : "")
+              << (c.overlap == 1 ? " overlap" : "")
+              << ": estimate " << m.estimate / 1048576.0 << " MiB, measured peak increase " << used / 1048576.0
+              << " MiB (RSS before " << m.before / 1048576.0 << " MiB), transport " << m.transport / 1048576.0
+              << " MiB");
+  CHECK(m.reportPeak >= m.peak - (4 << 20));  // the report's peak is the process's
+  CHECK(used > 0);
+  CHECK(double(m.estimate) >= 0.75 * used);
+  CHECK(double(m.estimate) <= 1.25 * used);
+  // What the bake adds to the process stays under twice the final transport, one-shot or
+  // progressive. The process's fixed start-up (PoCL, LLVM, Embree: "RSS before") does not grow
+  // with the mesh and is not counted.
+  CHECK(used < 2.0 * double(m.transport));
+}
+
 }  // namespace
 
-TEST_CASE("the memory estimate is within 25% of the measured peak", "[memory]") {
-#ifdef PPRT_TEST_ASAN
-  WARN("AddressSanitizer build: RSS is dominated by shadow memory and quarantine; not measured");
-  return;
-#endif
-  struct Config {
-    const char* mesh;
-    int level;
-    bool progressive, rgb;
-    int overlap;
-  } configs[] = {
-      {"meshes/bun_zipper_res2.ply", 4, false, false, -1},  // transport-dominated, grey
-      {"meshes/bun_zipper_res2.ply", 4, false, true, -1},   // RGB: 3 channels of transport and IR chunks
-      {"meshes/bun_zipper_res3.ply", 5, false, false, -1},  // fewer vertices, more cells
-      {"meshes/bun_zipper_res2.ply", 4, true, false, -1},   // progressive 0..4, overlap auto (off here)
-      {"meshes/bun_zipper_res2.ply", 4, true, false, 1},    // progressive 0..4 with overlap
+// RSS under AddressSanitizer is dominated by shadow memory and quarantine: [no-sanitizer].
+TEST_CASE("the memory estimate is within 25% of the measured peak", "[memory][no-sanitizer]") {
+  const std::string mid = writeBumpy(5), small = writeBumpy(4);
+  const Config configs[] = {
+      {mid, 4, false, false, -1},   // transport-dominated, grey
+      {mid, 4, false, true, -1},    // RGB: 3 channels of transport and IR chunks
+      {small, 5, false, false, -1}, // fewer vertices, more cells
+      {mid, 4, true, false, -1},    // progressive 0..4, overlap auto (off on a CPU device)
+      {mid, 4, true, false, 1},     // progressive 0..4 with overlap
   };
-  for (const Config& c : configs) {
-    const std::string mesh = pprt_test::dataFile(c.mesh);
-    Measured m = measureBake(mesh, c.level, c.progressive, c.rgb, c.overlap);
-    if (m.ok == -1) {
-      WARN("cannot reset the peak RSS (/proc/self/clear_refs): not measured");
-      return;
-    }
-    REQUIRE(m.ok == 1);
-    const double used = double(m.peak - m.before);
-    INFO(c.mesh << " level " << c.level << (c.progressive ? " progressive" : "") << (c.rgb ? " rgb" : "")
-                << (c.overlap == 1 ? " overlap" : "")
-                << ": estimate " << m.estimate / 1048576.0 << " MiB, measured peak increase " << used / 1048576.0
-                << " MiB (RSS before " << m.before / 1048576.0 << " MiB), transport " << m.transport / 1048576.0
-                << " MiB");
-    CHECK(m.reportPeak >= m.peak - (4 << 20));  // the report's peak is the process's
-    CHECK(used > 0);
-    CHECK(double(m.estimate) >= 0.75 * used);
-    CHECK(double(m.estimate) <= 1.25 * used);
-    // What the bake adds to the process stays under twice the final transport, one-shot or
-    // progressive (issues 2 and 4). The process's fixed start-up (PoCL, LLVM, Embree: "RSS before")
-    // does not grow with the mesh and is not counted.
-    CHECK(used < 2.0 * double(m.transport));
-    WARN(c.mesh << " level " << c.level << (c.progressive ? " progressive" : "") << (c.rgb ? " rgb" : "")
-                << (c.overlap == 1 ? " overlap" : "")
-                << ": peak increase " << used / 1048576.0 << " MiB = " << used / double(m.transport)
-                << " x the transport");
-  }
+  for (const Config& c : configs) checkEstimate(c);
+}
+
+TEST_CASE("the memory estimate holds on the bunny", "[memory][data][no-sanitizer]") {
+  const std::string res2 = pprt_test::dataFile("meshes/bun_zipper_res2.ply");
+  const Config configs[] = {{res2, 4, false, false, -1}, {res2, 4, false, true, -1},
+                            {pprt_test::dataFile("meshes/bun_zipper_res3.ply"), 5, false, false, -1},
+                            {res2, 4, true, false, -1}, {res2, 4, true, false, 1}};
+  for (const Config& c : configs) checkEstimate(c);
 }
 
 TEST_CASE("a bake above max_memory is refused up front with the estimate", "[memory]") {
-  pprt::SceneData s = pprt::loadScene(pprt_test::dataFile("meshes/bun_zipper_res2.ply"));
+  const pprt_test::Mesh mesh = pprt_test::bumpy(5, true);
+  pprt::SceneData s = pprt_test::toScene(mesh);
   pprt::BakeOptions o;
   o.level = 4;
   const int64_t estimate = pprt::estimateBakeBytes(s, o);
@@ -177,8 +183,8 @@ TEST_CASE("a bake above max_memory is refused up front with the estimate", "[mem
   PPRTDevice dev = nullptr;
   REQUIRE(pprtNewDevice("verbose=0", &dev) == PPRT_ERROR_NONE);
   PPRTScene scene = nullptr;
-  REQUIRE(pprtNewSceneFromFile(dev, pprt_test::dataFile("meshes/bun_zipper_res2.ply").c_str(), &scene) ==
-          PPRT_ERROR_NONE);
+  REQUIRE(pprtNewSceneFromArrays(dev, mesh.positions.data(), mesh.positions.size() / 3, mesh.triangles.data(),
+                                 mesh.triangles.size() / 3, nullptr, &scene) == PPRT_ERROR_NONE);
   PPRTBake bake = nullptr;
   REQUIRE(pprtNewBake(scene, &bake) == PPRT_ERROR_NONE);
   REQUIRE(pprtSetBakeInt(bake, "level", 4) == PPRT_ERROR_NONE);
@@ -207,22 +213,28 @@ TEST_CASE("a bake above max_memory is refused up front with the estimate", "[mem
 }
 
 TEST_CASE("the default budget is 80% of physical memory", "[memory]") {
-  // The full bunny in RGB at level 7: 3 x 35,947 x 98,304 floats = 42 GB of transport alone.
-  pprt::SceneData s = pprt::loadScene(pprt_test::dataFile("meshes/bun_zipper.ply"));
-  s.albedo.assign(s.albedo.size(), 0.5f);
-  for (size_t v = 0; v < s.vertexCount(); ++v) s.albedo[3 * v] = 0.8f;
-  pprt::BakeOptions o;
-  o.level = 7;
-  const int64_t estimate = pprt::estimateBakeBytes(s, o);
-  CHECK(estimate > int64_t(3) * 35947 * 98304 * 4);
-  if (double(estimate) <= 0.8 * double(pprt::physicalMemoryBytes())) {
-    WARN("this machine has more than " << estimate / 0.8 / 1e9 << " GB of memory: not checked");
-    return;
+  // The smallest bumpy sphere whose RGB level-7 bake (98,304 cells a vertex) the default budget must
+  // refuse on this machine: bumpy(6) needs ~49 GB of transport alone, each subdivision 4x that.
+  const int64_t budget = int64_t(0.8 * double(pprt::physicalMemoryBytes()));
+  pprt_test::Mesh mesh;
+  int64_t estimate = 0;
+  for (int subdivisions = 6; subdivisions <= 9 && estimate <= budget; ++subdivisions) {
+    mesh = pprt_test::bumpy(subdivisions, false);
+    pprt::SceneData s = pprt_test::toScene(mesh);
+    s.albedo.assign(s.albedo.size(), 0.5f);
+    for (size_t v = 0; v < s.vertexCount(); ++v) s.albedo[3 * v] = 0.8f;
+    pprt::BakeOptions o;
+    o.level = 7;
+    estimate = pprt::estimateBakeBytes(s, o);
+    CHECK(estimate > int64_t(3) * int64_t(s.vertexCount()) * 98304 * 4);
   }
+  INFO("physical memory " << pprt::physicalMemoryBytes() / 1e9 << " GB, estimate " << estimate / 1e9 << " GB");
+  REQUIRE(estimate > budget);
   PPRTDevice dev = nullptr;
   REQUIRE(pprtNewDevice("verbose=0", &dev) == PPRT_ERROR_NONE);
   PPRTScene scene = nullptr;
-  REQUIRE(pprtNewSceneFromFile(dev, pprt_test::dataFile("meshes/bun_zipper.ply").c_str(), &scene) == PPRT_ERROR_NONE);
+  REQUIRE(pprtNewSceneFromArrays(dev, mesh.positions.data(), mesh.positions.size() / 3, mesh.triangles.data(),
+                                 mesh.triangles.size() / 3, nullptr, &scene) == PPRT_ERROR_NONE);
   REQUIRE(pprtSetSceneAlbedo(scene, 0.8f, 0.5f, 0.5f) == PPRT_ERROR_NONE);
   PPRTBake bake = nullptr;
   REQUIRE(pprtNewBake(scene, &bake) == PPRT_ERROR_NONE);

@@ -1,5 +1,5 @@
-// Mesh loading: the shared data meshes (DESIGN §4, SOURCES.md §1), formats written here, and the
-// bad files a user will hand us.
+// Mesh loading: meshes written here in every supported format (the core suite), the shared data
+// meshes (cases tagged [data]: SOURCES.md §1), and the bad files a user will hand us.
 #include <catch2/catch.hpp>
 
 #include <cmath>
@@ -113,7 +113,7 @@ std::string binaryPly(bool bigEndian, bool colors) {
 
 }  // namespace
 
-TEST_CASE("bunny loads with the file's vertex order and its unreferenced vertices", "[scene]") {
+TEST_CASE("bunny loads with the file's vertex order and its unreferenced vertices", "[scene][data]") {
   std::string path = pprt_test::dataFile("meshes/bun_zipper.ply");
   pprt::SceneData s = pprt::loadScene(path);
   CHECK(s.vertexCount() == 35947);
@@ -164,7 +164,7 @@ TEST_CASE("bunny loads with the file's vertex order and its unreferenced vertice
   CHECK(double(outward) / double(n) > 0.8);
 }
 
-TEST_CASE("the OBJ bunny has the PLY bunny's topology and order", "[scene]") {
+TEST_CASE("the OBJ bunny has the PLY bunny's topology and order", "[scene][data]") {
   pprt::SceneData ply = pprt::loadScene(pprt_test::dataFile("meshes/bun_zipper.ply"));
   pprt::SceneData obj = pprt::loadScene(pprt_test::dataFile("meshes/stanford-bunny.obj"));
   REQUIRE(obj.vertexCount() == ply.vertexCount());
@@ -176,7 +176,7 @@ TEST_CASE("the OBJ bunny has the PLY bunny's topology and order", "[scene]") {
   CHECK(worst < 1e-6);  // the OBJ rounds to 6 decimals
 }
 
-TEST_CASE("cornell box: negative relative indices, quads, the commented-out wall", "[scene]") {
+TEST_CASE("cornell box: negative relative indices, quads, the commented-out wall", "[scene][data]") {
   pprt::SceneData s = pprt::loadScene(pprt_test::dataFile("meshes/cornell_box.obj"));
   CHECK(s.vertexCount() == 76);
   CHECK(s.inputTriangles == 36);
@@ -188,7 +188,7 @@ TEST_CASE("cornell box: negative relative indices, quads, the commented-out wall
   CHECK(s.positions[0] == 552.8f);  // first 'v' line
 }
 
-TEST_CASE("dragon: file normals are used, normalised, no vertex is duplicated", "[scene]") {
+TEST_CASE("dragon: file normals are used, normalised, no vertex is duplicated", "[scene][data]") {
   pprt::SceneData s = pprt::loadScene(pprt_test::dataFile("meshes/dragon_vrip_res3.ply"));
   // OpenMesh's read_mesh would add ~9,000 vertices at the complex edges; we must not.
   CHECK(s.vertexCount() == 22998);
@@ -203,7 +203,7 @@ TEST_CASE("dragon: file normals are used, normalised, no vertex is duplicated", 
   CHECK(s.normals[2] == Approx(-4.290431 / l).margin(1e-6));
 }
 
-TEST_CASE("the other shared meshes load with the documented counts", "[scene]") {
+TEST_CASE("the other shared meshes load with the documented counts", "[scene][data]") {
   struct Case {
     const char* file;
     size_t v, t;
@@ -220,6 +220,90 @@ TEST_CASE("the other shared meshes load with the documented counts", "[scene]") 
     checkNormals(s);
   }
   CHECK(pprt::loadScene(pprt_test::dataFile("meshes/suzanne.obj")).fileNormals);
+}
+
+TEST_CASE("a mesh written by OpenMesh in every format loads with its order, topology and normals", "[scene]") {
+  // The bumpy sphere with two unreferenced vertices appended (scans have them: the bunny has 1,113).
+  std::string dir = pprt_test::tempDir();
+  pprt_test::Mesh m = pprt_test::bumpy(2, false);
+  const size_t referenced = m.positions.size() / 3;
+  m.positions.insert(m.positions.end(), {5.f, 5.f, 5.f, -5.f, 5.f, 5.f});
+  const pprt::SceneData want = pprt_test::toScene(m);
+  struct Case {
+    const char* name;
+    bool binary;
+    bool indexed;  // STL stores unindexed triangles: OpenMesh merges equal corners
+  } cases[] = {{"m.ply", false, true}, {"mb.ply", true, true}, {"m.obj", false, true},
+               {"m.off", false, true}, {"m.stl", false, false}, {"mb.stl", true, false}};
+  for (const Case& c : cases) {
+    INFO(c.name);
+    const std::string path = dir + "/" + c.name;
+    pprt_test::writeMesh(m, path, c.binary);
+    pprt::SceneData s = pprt::loadScene(path);
+    CHECK(s.source == path);
+    CHECK(s.triangleCount() == want.triangleCount());
+    CHECK(s.degenerateTriangles == 0);
+    CHECK_FALSE(s.fileColors);
+    checkNormals(s);
+    if (!c.indexed) {
+      CHECK(s.vertexCount() == referenced);  // merged corners, and no room for unreferenced vertices
+      continue;
+    }
+    REQUIRE(s.vertexCount() == want.vertexCount());
+    CHECK(s.unreferencedVertices == 2);
+    CHECK(s.triangles == want.triangles);
+    double worst = 0;
+    for (size_t i = 0; i < want.positions.size(); ++i)
+      worst = std::max(worst, std::fabs(double(s.positions[i]) - want.positions[i]));
+    CHECK(worst < 1e-5);  // OBJ and OFF are text with ~6 significant digits
+    // The normals are the scene's own (area-weighted), the same whichever file carried the mesh.
+    double worstNormal = 0;
+    for (size_t i = 0; i < want.normals.size(); ++i)
+      worstNormal = std::max(worstNormal, std::fabs(double(s.normals[i]) - want.normals[i]));
+    CHECK(worstNormal < 1e-4);
+  }
+}
+
+TEST_CASE("OBJ: negative relative indices, quads, v/vt/vn corners and a commented-out face", "[scene]") {
+  // A hand-written fixture in the shape of the Cornell box file: a floor quad by relative indices,
+  // a wall by absolute v/vt/vn corners, a face commented out, one vertex used by nothing.
+  std::string dir = pprt_test::tempDir();
+  writeFile(dir + "/room.obj",
+            "# room\nv 552.8 0 0\nv 0 0 0\nv 0 0 559.2\nv 549.6 0 559.2\nf -4 -3 -2 -1\n"
+            "v 0 548.8 559.2\nv 0 548.8 0\nvt 0 0\nvn 1 0 0\nf 2/1/1 3/1/1 5/1/1 6/1/1\n"
+            "# f 1 2 6\nv 9 9 9\n");
+  pprt::SceneData s = pprt::loadScene(dir + "/room.obj");
+  CHECK(s.vertexCount() == 7);
+  CHECK(s.inputTriangles == 4);
+  CHECK(s.triangleCount() == 4);
+  CHECK(s.unreferencedVertices == 1);
+  CHECK(s.positions[0] == 552.8f);  // the first 'v' line
+  checkNormals(s);
+  // The floor's vertices face +y (wound -4 -3 -2 -1 counter-clockwise from above).
+  CHECK(std::fabs(s.normals[3 * 0 + 1]) == Approx(1.0).margin(1e-6));
+}
+
+TEST_CASE("PLY normals from the file are used, normalised, and no vertex is duplicated", "[scene]") {
+  // OpenMesh's own read_mesh would split vertices at complex edges (it adds ~9,000 to the dragon);
+  // the loader must keep the file's vertices one for one and take its normals.
+  std::string dir = pprt_test::tempDir();
+  std::string ply =
+      "ply\nformat ascii 1.0\nelement vertex 5\nproperty float x\nproperty float y\nproperty float z\n"
+      "property float nx\nproperty float ny\nproperty float nz\nelement face 4\n"
+      "property list uchar int vertex_indices\nend_header\n"
+      "0 0 0 1.569258 -2.518971 -4.290431\n1 0 0 0 0 2\n0 1 0 0 0 3\n0 -1 0 0 0 1\n0 0 1 1 0 0\n"
+      "3 0 1 2\n3 1 0 3\n3 0 1 4\n3 0 2 1\n";  // non-manifold edge 0-1 and a back-to-back twin
+  writeFile(dir + "/n.ply", ply);
+  pprt::SceneData s = pprt::loadScene(dir + "/n.ply");
+  CHECK(s.vertexCount() == 5);
+  CHECK(s.triangleCount() == 4);
+  CHECK(s.fileNormals);
+  checkNormals(s);
+  double l = std::sqrt(1.569258 * 1.569258 + 2.518971 * 2.518971 + 4.290431 * 4.290431);
+  CHECK(s.normals[0] == Approx(1.569258 / l).margin(1e-6));
+  CHECK(s.normals[1] == Approx(-2.518971 / l).margin(1e-6));
+  CHECK(s.normals[2] == Approx(-4.290431 / l).margin(1e-6));
+  CHECK(s.normals[3 * 1 + 2] == Approx(1.0).margin(1e-6));
 }
 
 TEST_CASE("OFF, STL and binary PLY written here load", "[scene]") {
@@ -499,11 +583,16 @@ TEST_CASE("sceneFromArrays validates and normalises", "[scene]") {
 }
 
 TEST_CASE("loading is safe from several threads", "[scene]") {
-  std::string path = pprt_test::dataFile("meshes/bun_zipper_res4.ply");
-  std::vector<size_t> counts(4, 0);
+  // Four formats at once (each loader's state is its own), each read by two threads.
+  std::string dir = pprt_test::tempDir();
+  const pprt_test::Mesh m = pprt_test::bumpy(3, true);
+  const size_t want = m.triangles.size() / 3;
+  std::vector<std::string> paths = {dir + "/a.ply", dir + "/b.obj", dir + "/c.off", dir + "/d.ply"};
+  for (size_t i = 0; i < paths.size(); ++i) pprt_test::writeMesh(m, paths[i], i == 3);
+  std::vector<size_t> counts(8, 0);
   std::vector<std::thread> threads;
-  for (int i = 0; i < 4; ++i)
-    threads.emplace_back([&, i] { counts[i] = pprt::loadScene(path).triangleCount(); });
+  for (int i = 0; i < 8; ++i)
+    threads.emplace_back([&, i] { counts[i] = pprt::loadScene(paths[i % 4]).triangleCount(); });
   for (auto& th : threads) th.join();
-  for (size_t c : counts) CHECK(c == 948);
+  for (size_t c : counts) CHECK(c == want);
 }

@@ -1,6 +1,6 @@
 // Numerical-stability stress suite (issue 7): high albedo in a nearly closed box, scale and
 // translation invariance, broken geometry, dynamic range (float kernels vs double host), and
-// determinism. Fast cases run by default; long ones are tagged [.long] (run with "[long]").
+// determinism. Every case runs in the core suite but the bunny's ([data]).
 #include <catch2/catch.hpp>
 
 #include <algorithm>
@@ -48,20 +48,7 @@ bool allFinite(const std::vector<float>& v) {
 }
 
 // A box seen from inside with a square hole of half-size `hole` in the middle of its top face.
-Mesh openBox(double size, int n, double hole) {
-  Mesh b = pprt_test::box(size, n, /*inward=*/true);
-  Mesh out;
-  out.positions = b.positions;
-  for (size_t t = 0; t < b.triangles.size(); t += 3) {
-    double c[3] = {0, 0, 0};
-    for (int k = 0; k < 3; ++k)
-      for (int i = 0; i < 3; ++i) c[i] += b.positions[3 * b.triangles[t + k] + i] / 3.0;
-    bool top = c[1] > size / 2 - 1e-6;
-    if (top && std::fabs(c[0]) < hole && std::fabs(c[2]) < hole) continue;
-    out.triangles.insert(out.triangles.end(), {b.triangles[t], b.triangles[t + 1], b.triangles[t + 2]});
-  }
-  return out;
-}
+Mesh openBox(double size, int n, double hole) { return pprt_test::openBox(size, n, hole, /*inward=*/true); }
 
 SceneData sphereOnPlane(float albedo = 0.8f) {
   Mesh m = pprt_test::merge(pprt_test::plane(2.0, 10), pprt_test::translate(pprt_test::icosphere(2, 0.6), 0.0, 0.65, 0.0));
@@ -155,7 +142,7 @@ TEST_CASE("stability: the nearly closed box against the reference path tracer", 
   CHECK(e.bias > -0.1);
 }
 
-TEST_CASE("stability: albedo 1.0 with hundreds of bounces stays finite and bounded", "[stability][.long]") {
+TEST_CASE("stability: albedo 1.0 with hundreds of bounces stays finite and bounded", "[stability]") {
   BoxResult r = highAlbedoBox(1.0f, 4, 400);
   WARN("albedo 1.0, 400 bounces at level 4: max radiance " << r.maxRadiance << ", the bounces left would add about "
                                                             << 100 * r.energyLeft << "%");
@@ -248,16 +235,17 @@ TEST_CASE("stability: the scene scaled by 1e-4 and 1e4 and translated by 1e5 giv
   }
 }
 
-TEST_CASE("stability: the bunny scaled and translated", "[stability][.long]") {
-  SceneData s0 = loadScene(pprt_test::dataFile("meshes/bun_zipper_res4.ply"));
-  Mesh base{s0.positions, s0.triangles};
+namespace {
+
+// A closed scan-like mesh scaled by 1e-4 and 1e4, and (made 100x larger) translated by 1e5.
+void checkScaledAndTranslated(const Mesh& base, const char* what) {
   EnvironmentMap sky = defaultSky();
   std::vector<float> light = projectEnvironment(sky, 4);
   auto run = [&](const Mesh& m) { return relightHost(*bake(pprt_test::toScene(m, 0.8f), 4, 2).transport, light); };
   std::vector<float> a = run(base);
   for (double factor : {1e-4, 1e4}) {
     Difference d = relativeDifference(run(pprt_test::scale(base, factor)), a);
-    INFO("bunny scaled by " << factor << ": max " << d.maxRel << ", rms " << d.rmsRel);
+    INFO(what << " scaled by " << factor << ": max " << d.maxRel << ", rms " << d.rmsRel);
     CHECK(d.rmsRel < 1e-3);
   }
   // Translated by 1e5 (the bunny is 0.15 across: float spacing there is 1/128, so the geometry
@@ -265,9 +253,20 @@ TEST_CASE("stability: the bunny scaled and translated", "[stability][.long]") {
   std::vector<float> moved = run(pprt_test::translate(pprt_test::scale(base, 100.0), 1e5, 0, 0));
   std::vector<float> big = run(pprt_test::scale(base, 100.0));
   Difference d = relativeDifference(moved, big);
-  INFO("bunny x100 translated by 1e5: max " << d.maxRel << ", rms " << d.rmsRel);
+  INFO(what << " x100 translated by 1e5: max " << d.maxRel << ", rms " << d.rmsRel);
   CHECK(allFinite(moved));
   CHECK(d.rmsRel < 0.05);
+}
+
+}  // namespace
+
+TEST_CASE("stability: a bumpy sphere the bunny's size scaled and translated", "[stability]") {
+  checkScaledAndTranslated(pprt_test::scale(pprt_test::bumpy(3, false), 0.075), "bumpy sphere");
+}
+
+TEST_CASE("stability: the bunny scaled and translated", "[stability][data]") {
+  SceneData s0 = loadScene(pprt_test::dataFile("meshes/bun_zipper_res4.ply"));
+  checkScaledAndTranslated(Mesh{s0.positions, s0.triangles}, "bunny");
 }
 
 // ---- broken geometry ----------------------------------------------------------------------------
