@@ -7,15 +7,16 @@ import numpy as np
 import pytest
 
 import pprt
-from conftest import data_file, icosphere
+from conftest import bumpy
 
 
 @pytest.fixture(scope="module")
-def bunny(device):
-    return pprt.Scene.load(data_file("meshes", "bun_zipper_res4.ply"), device=device)
+def small_scene(device):
+    """A small self-shadowing scene (bumpy(2) on a ground plane, 787 vertices), default albedo."""
+    return pprt.Scene.from_arrays(*bumpy(2), device=device)
 
 
-def test_on_level_publishes_every_level(bunny, device):
+def test_on_level_publishes_every_level(small_scene, device):
     seen = []
     sky = pprt.Environment.constant(1.0, device=device)
 
@@ -25,7 +26,7 @@ def test_on_level_publishes_every_level(bunny, device):
         # the callback may call back into the library
         seen.append((info.level, transport, transport.relight(sky).mean()))
 
-    final = pprt.bake(bunny, level=3, on_level=on_level)
+    final = pprt.bake(small_scene, level=3, on_level=on_level)
     assert [s[0] for s in seen] == [0, 1, 2, 3]
     # kept level transports stay valid after the bake
     for level, t, mean in seen:
@@ -36,7 +37,7 @@ def test_on_level_publishes_every_level(bunny, device):
     assert [lv["level"] for lv in final.report["levels"]] == [0, 1, 2, 3]
 
 
-def test_return_false_cancels(bunny):
+def test_return_false_cancels(small_scene):
     levels = []
 
     def on_level(transport, info):
@@ -44,38 +45,38 @@ def test_return_false_cancels(bunny):
         return info.level < 1
 
     with pytest.raises(pprt.Cancelled) as info:
-        pprt.bake(bunny, level=4, on_level=on_level)
+        pprt.bake(small_scene, level=4, on_level=on_level)
     assert levels == [0, 1]
     assert info.value.code == pprt.ErrorCode.CANCELLED
     assert "cancelled" in info.value.message
     assert info.value.transport is not None and info.value.transport.level == 1
     # the library is fine afterwards
-    assert pprt.bake(bunny, level=1).level == 1
+    assert pprt.bake(small_scene, level=1).level == 1
 
 
-def test_progress_callback_and_cancel(bunny):
+def test_progress_callback_and_cancel(small_scene):
     calls = []
 
     def on_progress(level, stage, done, total):
         calls.append((level, stage, done, total))
 
-    pprt.bake(bunny, level=2, on_progress=on_progress)
+    pprt.bake(small_scene, level=2, on_progress=on_progress)
     stages = {c[1] for c in calls}
     assert "trace" in stages
     assert stages <= {"trace", "ds", "ir"}
     assert all(0 <= done <= total for _, _, done, total in calls)
 
     with pytest.raises(pprt.Cancelled):
-        pprt.bake(bunny, level=2, on_progress=lambda *a: False)
+        pprt.bake(small_scene, level=2, on_progress=lambda *a: False)
 
 
-def test_progress_callback_with_live_counters(bunny):
+def test_progress_callback_with_live_counters(small_scene):
     seen = []
 
     def on_progress(level, stage, done, total, live):
         seen.append((stage, live))
 
-    t = pprt.bake(bunny, level=2, bounces=3, threshold=0, on_progress=on_progress)
+    t = pprt.bake(small_scene, level=2, bounces=3, threshold=0, on_progress=on_progress)
     assert all(isinstance(live, pprt.BakeProgress) for _, live in seen)
     rays = [live.rays_traced for stage, live in seen if stage == "trace"]
     assert rays == sorted(rays)  # counts only grow within the one level
@@ -85,7 +86,7 @@ def test_progress_callback_with_live_counters(bunny):
     assert max(live.bounce for live in ir) >= 1
 
 
-def test_exception_in_callback_cancels_and_propagates(bunny):
+def test_exception_in_callback_cancels_and_propagates(small_scene):
     class Boom(Exception):
         pass
 
@@ -93,19 +94,20 @@ def test_exception_in_callback_cancels_and_propagates(bunny):
         raise Boom("from the callback")
 
     with pytest.raises(Boom):
-        pprt.bake(bunny, level=2, on_level=on_level)
-    assert pprt.bake(bunny, level=0).level == 0
+        pprt.bake(small_scene, level=2, on_level=on_level)
+    assert pprt.bake(small_scene, level=0).level == 0
 
 
-def test_bake_options(bunny):
-    t = pprt.bake(bunny, level=1, bounces=0, threshold=0.5, adaptive=False, skip_grey=False, threads=1)
+def test_bake_options(small_scene):
+    t = pprt.bake(small_scene, level=1, bounces=0, threshold=0.5, adaptive=False, skip_grey=False, threads=1)
     assert t.bounces == 0 and t.channels == 3
     assert t.report["options"]["adaptive"] is False
     assert t.report["threads"] == 1
 
 
 def test_gil_is_released_during_a_bake(device):
-    scene = pprt.Scene.load(data_file("meshes", "bun_zipper_res2.ply"), device=device)
+    # bumpy(5) on its plane (10,867 vertices): a level-3 bake lasting well over 0.1 s
+    scene = pprt.Scene.from_arrays(*bumpy(5), device=device)
     ticks = 0
     stop = threading.Event()
 

@@ -8,13 +8,14 @@ import time
 import pytest
 
 import pprt
-from conftest import data_file
+from conftest import REPO, bumpy, data_file, write_ply, write_sky
 
 
 @pytest.fixture(scope="module")
 def big_scene(device):
-    # the full bunny (36k vertices) at level 4: over ten seconds of baking on two cores
-    return pprt.Scene.load(data_file("meshes", "bun_zipper.ply"), device=device)
+    # bumpy(6) on a ground plane (40,962 + 625 vertices) at level 4: far more than the test's seconds
+    # of baking on two cores
+    return pprt.Scene.from_arrays(*bumpy(6), device=device)
 
 
 def interrupt_after(seconds: float) -> threading.Timer:
@@ -54,7 +55,7 @@ def test_ctrl_c_cancels_the_bake(big_scene, progressive):
 
 def test_ctrl_c_in_a_worker_thread_bake_is_left_to_python(device):
     """Outside the main thread no handler is installed; the bake simply completes."""
-    scene = pprt.Scene.load(data_file("meshes", "bun_zipper_res4.ply"), device=device)
+    scene = pprt.Scene.from_arrays(*bumpy(2), device=device)
     result = {}
     th = threading.Thread(target=lambda: result.setdefault("t", pprt.bake(scene, level=2)))
     th.start()
@@ -84,22 +85,37 @@ def test_sigint_is_seen_from_library_threads():
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
 
 
-def test_example_script(tmp_path):
-    """examples/relight.py end to end, on the small bunny."""
-    pytest.importorskip("matplotlib")
+def run_example(args: list[str]) -> int:
     import runpy
     import sys
 
-    from conftest import REPO
-
-    out = tmp_path / "relight.png"
     argv = sys.argv
-    sys.argv = ["relight.py", "--mesh", str(data_file("meshes", "bun_zipper_res4.ply")), "--level", "1",
-                "--out", str(out)]
+    sys.argv = ["relight.py", *args]
     try:
         with pytest.raises(SystemExit) as info:
             runpy.run_path(str(REPO / "examples" / "relight.py"), run_name="__main__")
     finally:
         sys.argv = argv
-    assert info.value.code == 0
+    return info.value.code
+
+
+def test_example_script(tmp_path):
+    """examples/relight.py end to end, on a written mesh and two written probes."""
+    pytest.importorskip("matplotlib")
+    mesh = write_ply(tmp_path / "bumpy.ply", *bumpy(2))
+    probes = [write_sky(tmp_path / "cross.pfm", "cross"), write_sky(tmp_path / "probe.pfm", "probe")]
+    out = tmp_path / "relight.png"
+    assert run_example(["--mesh", str(mesh), "--level", "1", "--probes", *map(str, probes), "--out", str(out)]) == 0
+    assert out.stat().st_size > 10000
+
+
+@pytest.mark.data
+def test_example_script_on_the_public_data(tmp_path):
+    """examples/relight.py with its default probes (the public crosses), on the small bunny."""
+    pytest.importorskip("matplotlib")
+    for probe in ("rnl_cross.hdr", "grace_cross.hdr"):
+        data_file("envmaps", probe)  # skipped without the data folder, failed without the file
+    out = tmp_path / "relight.png"
+    mesh = data_file("meshes", "bun_zipper_res4.ply")
+    assert run_example(["--mesh", str(mesh), "--level", "1", "--out", str(out)]) == 0
     assert out.stat().st_size > 10000

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import pprt
-from conftest import data_file
+from conftest import bumpy
 
 cl = pytest.importorskip("pyopencl")
 cla = pytest.importorskip("pyopencl.array")
@@ -14,8 +14,8 @@ cla = pytest.importorskip("pyopencl.array")
 
 @pytest.fixture(scope="module")
 def shared(cl_device):
-    """A bunny transport baked on the device that shares the test's pyopencl queue."""
-    scene = pprt.Scene.load(data_file("meshes", "bun_zipper_res4.ply"), albedo=(0.9, 0.5, 0.3), device=cl_device)
+    """A transport (bumpy(2) on its ground plane) baked on the device that shares the test's pyopencl queue."""
+    scene = pprt.Scene.from_arrays(*bumpy(2), albedo=(0.9, 0.5, 0.3), device=cl_device)
     return pprt.bake(scene, level=2)
 
 
@@ -46,7 +46,7 @@ def test_as_cl_buffer_reads_back_like_to_numpy(cl_queue, shared):
 
 
 def test_buffer_outlives_the_transport(cl_queue, cl_device):
-    scene = pprt.Scene.load(data_file("meshes", "bun_zipper_res4.ply"), device=cl_device)
+    scene = pprt.Scene.from_arrays(*bumpy(2), device=cl_device)
     t = pprt.bake(scene, level=1)
     expected = t.to_numpy()
     buf = t.as_cl_buffer()
@@ -61,7 +61,7 @@ def test_pprt_queue_into_pyopencl(device):
     """A device pprt created itself: its queue and buffers work from pyopencl."""
     q = device.cl_queue
     assert isinstance(q, cl.CommandQueue) and q.int_ptr == device.cl_queue_ptr
-    scene = pprt.Scene.load(data_file("meshes", "bun_zipper_res4.ply"), device=device)
+    scene = pprt.Scene.from_arrays(*bumpy(2), device=device)
     t = pprt.bake(scene, level=1)
     np.testing.assert_array_equal(t.as_cl_array().get(), t.to_numpy())
     light = cla.to_device(q, pprt.Environment.constant((1, 2, 3), device=device).project(1))
@@ -69,8 +69,8 @@ def test_pprt_queue_into_pyopencl(device):
     np.testing.assert_allclose(out.get(), t.relight(pprt.Environment.constant((1, 2, 3), device=device)), rtol=1e-6)
 
 
-def test_relight_device_arrays_with_offsets(cl_queue, cl_device, shared):
-    env = pprt.Environment.load(data_file("envmaps", "rnl_cross.hdr"), device=cl_device)
+def test_relight_device_arrays_with_offsets(cl_queue, cl_device, shared, sky_files):
+    env = pprt.Environment.load(sky_files["cross"], device=cl_device)
     expected = shared.relight(env)
     light = env.project(shared.level)
     lights = cla.zeros(cl_queue, (3,) + light.shape, np.float32)
@@ -88,8 +88,8 @@ def test_relight_device_arrays_with_offsets(cl_queue, cl_device, shared):
     np.testing.assert_allclose(fresh.get(), expected, rtol=1e-5, atol=1e-7)
 
 
-def test_relight_an_animation_on_the_device(cl_queue, cl_device, shared):
-    env = pprt.Environment.load(data_file("envmaps", "grace_cross.hdr"), device=cl_device)
+def test_relight_an_animation_on_the_device(cl_queue, cl_device, shared, sky_files):
+    env = pprt.Environment.load(sky_files["cross2"], device=cl_device)
     frames = [env.rotated(a) for a in (0, 90, 180, 270)]
     lights = cla.to_device(cl_queue, np.stack([f.project(shared.level) for f in frames]))
     outs = cla.empty(cl_queue, (len(frames), shared.vertex_count, 3), np.float32)

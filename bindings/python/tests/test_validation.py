@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 import pprt
-from conftest import data_file, octahedron
+from conftest import CORPUS, octahedron
 
 
 def expect_error(code, fn, *args, match=None, **kwargs):
@@ -101,7 +101,7 @@ def test_option_errors(device):
         pprt.bake(scene, levels=2)
     expect_error(pprt.ErrorCode.INVALID_ARGUMENT, pprt.Device, "colour=blue", match="unknown device option")
     expect_error(pprt.ErrorCode.UNSUPPORTED_DEVICE, pprt.Device, device="no-such-device-xyz")
-    path = data_file("envmaps", "rnl_cross.hdr")
+    path = CORPUS / "latlong.hdr"
     expect_error(pprt.ErrorCode.INVALID_ARGUMENT, pprt.Environment.load, path, layout="sideways", device=device)
 
 
