@@ -6,7 +6,6 @@
 #include <zlib.h>
 
 #include <algorithm>
-#include <chrono>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
@@ -200,13 +199,10 @@ TEST_CASE("transport file round trip is bitwise exact", "[io]") {
     t.positions.assign(3 * 12000, 1.5f);
     t.normals.assign(3 * 12000, 0.5f);
     t.triangles = {0, 1, 2, 11997, 11998, 11999};
-    auto t0 = std::chrono::steady_clock::now();
     size_t previous = pprt::setTransportBlockBytes(64u << 20);  // the format's largest blocks
     pprt::writeTransportFile(path, t);
     pprt::setTransportBlockBytes(previous);
     pprt::TransportFile r = pprt::readTransportFile(path);
-    double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-    WARN("70 MiB round trip: " << seconds << " s, " << fs::file_size(path) << " bytes on disk");
     std::vector<BlockInfo> blocks = blocksOf(readFile(path));
     REQUIRE(blocks.size() == 5);  // TRNS x 2, POSN, NRML, TRIS; no report
     CHECK(blocks[0].raw == 64ull << 20);
