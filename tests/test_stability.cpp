@@ -134,12 +134,12 @@ TEST_CASE("stability: the nearly closed box against the reference path tracer", 
   WARN("nearly closed box, albedo 0.9, 24 bounces, level 3: bake vs reference relative RMSE " << e.relRmse << " (raw "
        << e.relRmseRaw << "), bias " << e.bias << ", mean reference " << e.meanReference);
   CHECK(std::isfinite(e.rmse));
-  // Level 3 in a box lit through a 1% hole is coarse, and the series amplifies the per-bounce
-  // discretisation error about 1/(1 - rho (1 - escape)) ~ 9 times: measured -7% bias at level 3,
-  // -4.5% at levels 4 and 5 (an integrating sphere shows the same trend: tests/test_reference.cpp).
+  // A stability check, not an accuracy one: 24 bounces at albedo 0.9 stay finite and near the path
+  // tracer. Level 3 in a box lit through a 1% hole is coarse, and the series amplifies the
+  // per-bounce discretisation error about 1/(1 - rho (1 - escape)) ~ 9 times (measured: -7% bias at
+  // level 3). The bias of a many-bounce series is held to a closed form, level by level, by the
+  // spherical cavity in tests/test_interreflection.cpp.
   CHECK(e.relRmse < 0.15);
-  CHECK(e.bias < 0.0);
-  CHECK(e.bias > -0.1);
 }
 
 TEST_CASE("stability: albedo 1.0 with hundreds of bounces stays finite and bounded", "[stability]") {

@@ -30,6 +30,10 @@ int main(int argc, char** argv) {
   app.add_option("--env-layout", o.envLayout, "environment layout")->capture_default_str();
   app.add_option("--radiance-out", o.radianceOut, "with --env: radiance PLY name (per level .L{r})")->capture_default_str();
   app.add_option("--threads", o.threads, "threads per rank (0 = the node's cores / ranks on the node)")->capture_default_str();
+  app.add_option("--back-faces", o.backFaces,
+                 "which side of a hit surface reflects: shading (the shading normal's) or winding (the triangle's)")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"shading", "winding"}));
   app.add_flag("--resume", o.resume, "continue after the last intact level file of a failed run");
   app.add_option("--timeline", o.timeline, "prefix of the timeline CSV/PNG and the levels CSV (default: OUTPUT.timeline)");
   app.add_option("--report", o.report, "JSON report (default: OUTPUT.report.json)");

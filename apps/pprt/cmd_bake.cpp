@@ -13,7 +13,7 @@ namespace cli {
 namespace {
 
 struct BakeArgs {
-  std::string mesh, output, albedo, radianceOut = "radiance.ply", reportPath, device;
+  std::string mesh, output, albedo, radianceOut = "radiance.ply", reportPath, device, backFaces = "shading";
   int level = 4, bounces = 8, threads = 0;
   double threshold = 1e-3, maxMemoryGiB = 0;
   bool progressive = false, overlap = false, noOverlap = false, quiet = false, resume = false;
@@ -88,6 +88,7 @@ int runBake(BakeArgs& a) {
   setInt("skip_unoccluded", !a.noSkipUnoccluded);
   setInt("adaptive", !a.noAdaptive);
   setInt("reuse_rays", !a.noReuse);
+  pprt::check(pprtSetBakeString(bake.get(), "back_faces", a.backFaces.c_str()), dev.get());
   if (a.progressive) {
     // Checkpoints next to the output, so a killed bake can be resumed with --resume.
     pprt::check(pprtSetBakeString(bake.get(), "checkpoint", a.output.c_str()), dev.get());
@@ -166,6 +167,11 @@ void addBakeCommand(CLI::App& app, std::function<int()>& run) {
   cmd->add_option("--albedo", a.albedo, "one albedo R,G,B (default: file colours, else 0.8)");
   cmd->add_option("--threads", a.threads, "ray-tracing threads (0 = all cores)")->capture_default_str();
   cmd->add_option("--max-memory", a.maxMemoryGiB, "memory budget in GiB (0 = 80% of RAM)")->capture_default_str();
+  cmd->add_option("--back-faces", a.backFaces,
+                  "which side of a hit surface reflects: shading (the shading normal's, as Mitsuba and pbrt) or "
+                  "winding (the triangle's winding: energy-conserving on closed meshes)")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"shading", "winding"}));
   cmd->add_option("--device", a.device, "OpenCL device (index or name substring; default $PPRT_DEVICE or PoCL CPU)");
   cmd->add_flag("--progressive", a.progressive, "compute and publish every level 0..R (T.L{r}.pprt)");
   cmd->add_flag("--overlap", a.overlap,

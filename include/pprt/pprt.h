@@ -150,7 +150,17 @@ PPRT_API PPRTError pprtSetBakeInt(PPRTBake bake, const char* name, int64_t value
 PPRT_API PPRTError pprtSetBakeFloat(PPRTBake bake, const char* name, double value);
 /* String options: checkpoint: prefix of per-level checkpoint files of a progressive bake (written
  *   atomically after each level is published, removed when the bake completes); with the integer
- *   option resume = 1 the bake continues after the newest intact checkpoint that matches the scene. */
+ *   option resume = 1 the bake continues after the newest intact checkpoint that matches the scene.
+ *   back_faces ("shading"): which side of a hit surface reflects light into the interreflections;
+ *   a hit on the other side occludes and reflects nothing.
+ *     "shading": the side of the shading normal at the hit (the blend of the hit triangle's vertex
+ *       normals), as Mitsuba and pbrt judge a one-sided diffuse surface. Matches those renderers,
+ *       also on open scans that show back faces through their holes; on a closed mesh, grazing hits
+ *       in creases that land below the blended normal reflect nothing (a white furnace comes out
+ *       slightly below 1 there).
+ *     "winding": the side the hit triangle's winding faces (its geometric normal). Energy-conserving
+ *       on closed, consistently wound meshes (a white furnace gives L everywhere); needs consistent
+ *       winding. See docs/how-it-works.md, "Back faces". */
 PPRT_API PPRTError pprtSetBakeString(PPRTBake bake, const char* name, const char* value);
 PPRT_API PPRTError pprtSetBakeLevelCallback(PPRTBake bake, PPRTLevelCallback callback, void* user);
 PPRT_API PPRTError pprtSetBakeProgressCallback(PPRTBake bake, PPRTProgressCallback callback, void* user);

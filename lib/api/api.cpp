@@ -416,7 +416,11 @@ PPRTError pprtSetBakeString(PPRTBake bake, const char* name, const char* value) 
   PPRT_CHECK_NULL(value, "value");
   std::string n = name;
   if (n == "checkpoint") bake->options.checkpoint = value;
-  else fail(PPRT_ERROR_INVALID_ARGUMENT, "unknown bake string option '" + n + "' (known: checkpoint)");
+  else if (n == "back_faces") {
+    if (!parseBackFaceRule(value, &bake->options.backFaces))
+      fail(PPRT_ERROR_INVALID_ARGUMENT, "bake option 'back_faces' must be 'shading' or 'winding', got '" + std::string(value) + "'");
+  } else
+    fail(PPRT_ERROR_INVALID_ARGUMENT, "unknown bake string option '" + n + "' (known: checkpoint, back_faces)");
   bake->committed = false;
   PPRT_CATCH
 }

@@ -150,7 +150,10 @@ uint64_t sceneFingerprint(const SceneData& s, const ClusterOptions& o) {
   char opts[256];
   std::snprintf(opts, sizeof opts, "b%d t%.17g a%d h%d g%d u%d", o.bounces, o.threshold, int(o.adaptive),
                 int(o.skipHorizon), int(o.skipGrey), int(o.skipUnoccluded));
-  return fnv(h, opts, std::strlen(opts));
+  h = fnv(h, opts, std::strlen(opts));
+  // The back-face rule only when not the default, so a default run's fingerprint is unchanged.
+  if (o.backFaces != "shading") h = fnv(h, o.backFaces.data(), o.backFaces.size());
+  return h;
 }
 
 void prepareContext(Context& c) {
@@ -163,6 +166,8 @@ void prepareContext(Context& c) {
   b.threshold = c.opt.threshold;
   b.progressive = true;
   b.skipHorizon = c.opt.skipHorizon;
+  if (!parseBackFaceRule(c.opt.backFaces, &b.backFaces))
+    fail(PPRT_ERROR_INVALID_ARGUMENT, "--back-faces must be shading or winding, got '" + c.opt.backFaces + "'");
   b.skipGrey = c.opt.skipGrey;
   b.skipUnoccluded = c.opt.skipUnoccluded;
   b.adaptive = c.opt.adaptive;

@@ -26,6 +26,7 @@ struct ClusterOptions {
   int maxLevel = 4, bounces = 8;
   double threshold = 1e-3;
   bool adaptive = true, skipHorizon = true, skipGrey = true, skipUnoccluded = true, reuseRays = true;
+  std::string backFaces = "shading";  // the bake's back_faces rule: "shading" or "winding"
   bool resume = false, quiet = false;
   // zlib for broadcasts: 1 on, 0 off, -1 auto = per kind of broadcast (A, T0, T_b), whichever the
   // broadcast model says is faster with this run's measured bandwidth and zlib speed and ratio.

@@ -1304,6 +1304,7 @@ private:
     j["max_level"] = c_.opt.maxLevel;
     j["bounces"] = c_.bake.bounces;
     j["threshold"] = c_.bake.threshold;
+    j["back_faces"] = backFaceRuleName(c_.bake.backFaces);
     j["compress"] = c_.opt.compress < 0 ? "auto" : c_.opt.compress ? "on" : "off";
     if (c_.opt.compress < 0) {
       json chosen;

@@ -160,6 +160,7 @@ private:
       vo.level = level;
       vo.threads = c_.threads;
       vo.skipHorizon = c_.bake.skipHorizon;
+      vo.backFaces = c_.bake.backFaces;
       vo.previous = withParent ? &parent : nullptr;
       vo.vertexBegin = size_t(begin);
       vo.vertexEnd = size_t(end);

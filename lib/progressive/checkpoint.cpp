@@ -36,13 +36,18 @@ uint64_t fnv(uint64_t h, const void* data, size_t n) {
 
 std::string checkpointPath(const std::string& prefix, int level) { return prefix + ".L" + std::to_string(level) + ".ckpt"; }
 
-uint64_t checkpointFingerprint(const SceneData& s, bool skipHorizon) {
+uint64_t checkpointFingerprint(const SceneData& s, bool skipHorizon, BackFaceRule backFaces) {
   uint64_t h = 14695981039346656037ull;
   h = fnv(h, s.positions.data(), s.positions.size() * sizeof(float));
   h = fnv(h, s.triangles.data(), s.triangles.size() * sizeof(uint32_t));
   h = fnv(h, s.normals.data(), s.normals.size() * sizeof(float));
   uint8_t flag = skipHorizon;
-  return fnv(h, &flag, 1);
+  h = fnv(h, &flag, 1);
+  if (backFaces != BackFaceRule::Shading) {
+    const uint8_t rule = uint8_t(backFaces);
+    h = fnv(h, &rule, 1);
+  }
+  return h;
 }
 
 void writeCheckpoint(const std::string& path, const Visibility& vis, uint64_t fingerprint) {

@@ -12,7 +12,9 @@
 namespace pprt {
 
 std::string checkpointPath(const std::string& prefix, int level);
-uint64_t checkpointFingerprint(const SceneData& scene, bool skipHorizon);
+// The back-face rule enters only when it is not the default (I's entries record its answer), so a
+// default bake's fingerprint, and the checkpoints it accepts, are unchanged.
+uint64_t checkpointFingerprint(const SceneData& scene, bool skipHorizon, BackFaceRule backFaces = BackFaceRule::Shading);
 void writeCheckpoint(const std::string& path, const Visibility& vis, uint64_t fingerprint);
 // True and fills vis (level, cells, rowStart, entries) when the file exists, is intact and matches.
 bool readCheckpoint(const std::string& path, uint64_t fingerprint, size_t vertexCount, Visibility* vis);

@@ -205,6 +205,7 @@ ReferenceResult computeReference(const SceneData& scene, const SceneBvh& bvh, co
   std::vector<std::vector<float>> cellLight;
   for (int l : o.cellLevels) cellLight.push_back(projectEnvironment(*env, l));
   const double eps = bvh.rayOffset();
+  const bool winding = o.backFaces == BackFaceRule::Winding;
   const float* albedo = scene.albedo.data();
   const uint32_t* tri = scene.triangles.data();
 
@@ -323,7 +324,9 @@ ReferenceResult computeReference(const SceneData& scene, const SceneBvh& bvh, co
             const uint32_t* f = tri + 3 * size_t(prim);
             const double hu = rh.hit.u, hv = rh.hit.v, hw = 1.0 - hu - hv;
             Vec3 sn = nrm[f[0]] * hw + nrm[f[1]] * hu + nrm[f[2]] * hv;
-            if (!(dot(sn, dir) < 0)) {  // one-sided: the way back is below the shading normal
+            // One-sided: the way back is below the shading normal (Shading), or the triangle is met
+            // from the side its winding faces away from (Winding).
+            if (!(dot(winding ? faceNormal[prim] : sn, dir) < 0)) {
               ++localBack;
               break;
             }

@@ -60,6 +60,11 @@ struct ReferenceOptions {
   // blend of these per-vertex values with one cap fewer (what the bake's IR does with T_{b-1}).
   // Layout [cap 0..bounces][vertex][R, G, B, Y], e.g. point() of an earlier run with the same options.
   const std::vector<double>* interpolateFrom = nullptr;
+  // Which side of a hit reflects (the bake's BakeOptions::backFaces): Shading, the side of the
+  // shading normal at the hit (the model above); Winding, the side the hit triangle's winding faces
+  // (its geometric normal), the energy-conserving rule. Under either, a reflecting hit continues
+  // about its shading normal.
+  BackFaceRule backFaces = BackFaceRule::Shading;
   // Progress: (vertices done, total); return false to cancel (throws CANCELLED).
   std::function<bool(int64_t, int64_t)> progress;
 };

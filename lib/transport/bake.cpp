@@ -601,6 +601,7 @@ BakeResult runBake(const std::shared_ptr<ClDevice>& dev, const std::shared_ptr<c
     vo.level = level;
     vo.threads = threads;
     vo.skipHorizon = o.skipHorizon;
+    vo.backFaces = o.backFaces;
     vo.previous = (o.reuseRays && previous) ? previous : nullptr;
     vo.keepEntries = level < o.level;  // only a next level reads I's entries
     // Near fields cost ~30 ms of the 2 cores to find (~50 when this was measured): a one-shot bake
@@ -624,7 +625,7 @@ BakeResult runBake(const std::shared_ptr<ClDevice>& dev, const std::shared_ptr<c
 
   std::shared_ptr<Visibility> vis;
   const bool checkpoints = o.progressive && !o.checkpoint.empty();
-  const uint64_t fingerprint = checkpoints ? checkpointFingerprint(scene, o.skipHorizon) : 0;
+  const uint64_t fingerprint = checkpoints ? checkpointFingerprint(scene, o.skipHorizon, o.backFaces) : 0;
   int first = o.progressive ? 0 : o.level;
   if (checkpoints && o.resume) {
     // The newest intact checkpoint that matches this scene: continue after it, reusing its rays.
@@ -742,7 +743,7 @@ BakeResult runBake(const std::shared_ptr<ClDevice>& dev, const std::shared_ptr<c
   j["options"] = {{"level", o.level},           {"bounces", o.bounces},           {"threshold", o.threshold},
                   {"progressive", o.progressive}, {"overlap", overlap},           {"skip_horizon", o.skipHorizon},
                   {"skip_grey", o.skipGrey},     {"skip_unoccluded", o.skipUnoccluded}, {"adaptive", o.adaptive},
-                  {"reuse_rays", o.reuseRays}};
+                  {"reuse_rays", o.reuseRays},   {"back_faces", backFaceRuleName(o.backFaces)}};
   j["overlap_option"] = o.overlap < 0 ? "auto" : (o.overlap ? "on" : "off");
   j["memory_estimate_bytes"] = estimate;
   j["resumed_from_level"] = result.resumedFromLevel;

@@ -11,6 +11,7 @@
 
 #include "scene/scene.h"
 #include "transport/cl_device.h"
+#include "visibility/visibility.h"
 
 namespace pprt {
 
@@ -26,6 +27,9 @@ struct BakeOptions {
   // contention: measured slower at every level on 2 cores, docs/bench/).
   int overlap = -1;
   bool skipHorizon = true;
+  // Which side of a hit surface reflects (BackFaceRule, DESIGN §1): the shading normal's (default)
+  // or the triangle winding's (energy-conserving on closed, consistently wound meshes).
+  BackFaceRule backFaces = BackFaceRule::Shading;
   bool skipGrey = true;
   bool skipUnoccluded = true;
   bool adaptive = true;

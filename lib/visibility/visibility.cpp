@@ -18,6 +18,15 @@
 
 namespace pprt {
 
+const char* backFaceRuleName(BackFaceRule rule) { return rule == BackFaceRule::Winding ? "winding" : "shading"; }
+
+bool parseBackFaceRule(const std::string& name, BackFaceRule* rule) {
+  if (name == "shading") *rule = BackFaceRule::Shading;
+  else if (name == "winding") *rule = BackFaceRule::Winding;
+  else return false;
+  return true;
+}
+
 SceneBvh::SceneBvh(RTCDevice device, const SceneData& scene, RTCBuildQuality quality) {
   // Centre on the bounding box in double so a scene far from the origin keeps float precision.
   Vec3 lo(1e300, 1e300, 1e300), hi(-1e300, -1e300, -1e300);
@@ -732,17 +741,37 @@ Visibility computeVisibility(const SceneData& scene, const SceneBvh& bvh, const 
       // 2b. One-sided surfaces, judged by the shading normal at the hit (DESIGN §1). A pass of its
       // own, so the hit triangles' records are fetched many at a time rather than one after each
       // Embree call (that wait was a quarter of this function's time).
-      for (size_t k = 0; k < tracedHits.size(); ++k) {
-        if (k + 8 < tracedHits.size()) __builtin_prefetch(&triRecords[tracedHits[k + 8].hit.hit.prim]);
-        TracedHit& th = tracedHits[k];
-        CellHit& h = th.hit.hit;
-        const TriangleRecord& rec = triRecords[h.prim];
-        const float* tn = rec.normal;
-        for (int c = 0; c < 3; ++c) th.tri[c] = rec.vertex[c];
-        const double w0 = 1.0 - h.u - h.v, w1 = double(h.u), w2 = double(h.v);
-        double sn[3];
-        for (int c = 0; c < 3; ++c) sn[c] = double(tn[c]) * w0 + double(tn[3 + c]) * w1 + double(tn[6 + c]) * w2;
-        if (!(sn[0] * th.dx + sn[1] * th.dy + sn[2] * th.dz < 0)) h.prim = kBackFace;
+      if (options.backFaces == BackFaceRule::Winding) {
+        // The energy-conserving rule: the side by the hit triangle's winding, its geometric normal
+        // (p1 - p0) x (p2 - p0) in double from the stored positions (not Embree's Ng, whose sign
+        // convention is Embree's); a hit from the side it points to is a front hit.
+        const float* P = scene.positions.data();
+        for (size_t k = 0; k < tracedHits.size(); ++k) {
+          TracedHit& th = tracedHits[k];
+          CellHit& h = th.hit.hit;
+          const TriangleRecord& rec = triRecords[h.prim];
+          for (int c = 0; c < 3; ++c) th.tri[c] = rec.vertex[c];
+          double p[3][3];
+          for (int i = 0; i < 3; ++i)
+            for (int c = 0; c < 3; ++c) p[i][c] = double(P[3 * size_t(rec.vertex[i]) + size_t(c)]);
+          const double e1[3] = {p[1][0] - p[0][0], p[1][1] - p[0][1], p[1][2] - p[0][2]};
+          const double e2[3] = {p[2][0] - p[0][0], p[2][1] - p[0][1], p[2][2] - p[0][2]};
+          const double ng[3] = {e1[1] * e2[2] - e1[2] * e2[1], e1[2] * e2[0] - e1[0] * e2[2], e1[0] * e2[1] - e1[1] * e2[0]};
+          if (!(ng[0] * th.dx + ng[1] * th.dy + ng[2] * th.dz < 0)) h.prim = kBackFace;
+        }
+      } else {
+        for (size_t k = 0; k < tracedHits.size(); ++k) {
+          if (k + 8 < tracedHits.size()) __builtin_prefetch(&triRecords[tracedHits[k + 8].hit.hit.prim]);
+          TracedHit& th = tracedHits[k];
+          CellHit& h = th.hit.hit;
+          const TriangleRecord& rec = triRecords[h.prim];
+          const float* tn = rec.normal;
+          for (int c = 0; c < 3; ++c) th.tri[c] = rec.vertex[c];
+          const double w0 = 1.0 - h.u - h.v, w1 = double(h.u), w2 = double(h.v);
+          double sn[3];
+          for (int c = 0; c < 3; ++c) sn[c] = double(tn[c]) * w0 + double(tn[3 + c]) * w1 + double(tn[6 + c]) * w2;
+          if (!(sn[0] * th.dx + sn[1] * th.dy + sn[2] * th.dz < 0)) h.prim = kBackFace;
+        }
       }
       // 3. Per vertex: emit I (sorted by cell: the reused and traced hits are each in (vertex, cell)
       // order), the mask and the row of A.

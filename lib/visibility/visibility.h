@@ -11,6 +11,7 @@
 #include <functional>
 #include <memory>
 #include <mutex>
+#include <string>
 #include <vector>
 
 #include "scene/scene.h"
@@ -68,8 +69,21 @@ private:
   mutable std::once_flag triangleRecordsOnce_;
 };
 
+// How the side of a hit is judged (DESIGN §1, docs/how-it-works.md "Back faces"). A hit on the back
+// side occludes and reflects nothing; a hit on the front side reflects (IR interpolates T_{b-1}).
+//   Shading (default): by the shading normal at the hit, the barycentric blend of the hit
+//     triangle's vertex normals: front when the direction back to the ray's origin lies in its upper
+//     hemisphere (as Mitsuba and pbrt judge a one-sided diffuse surface). On a closed mesh, grazing
+//     hits in creases that land below the blended normal reflect nothing (energy is lost).
+//   Winding: by the hit triangle's winding, its geometric normal (p1 - p0) x (p2 - p0): front when
+//     the ray meets it from the side that normal points to. Energy-conserving on a closed,
+//     consistently wound mesh (a white furnace gives L everywhere).
+enum class BackFaceRule : uint8_t { Shading = 0, Winding = 1 };
+const char* backFaceRuleName(BackFaceRule rule);         // "shading", "winding"
+bool parseBackFaceRule(const std::string& name, BackFaceRule* rule);  // false for an unknown name
+
 // One occluded (vertex, cell) of I. prim = the hit triangle, or kBackFace when the hit surface faces
-// away (it occludes and reflects nothing: surfaces are one-sided, judged by the shading normal).
+// away (it occludes and reflects nothing: surfaces are one-sided, judged by VisibilityOptions::backFaces).
 struct OccludedEntry {
   uint32_t cell;
   uint32_t prim;
@@ -93,6 +107,9 @@ struct VisibilityOptions {
   int level = 4;
   int threads = 1;
   bool skipHorizon = true;  // no rays for cells with F = 0
+  // The side of a hit (BackFaceRule). A previous level's reused entries carry its rule's answer:
+  // trace every level of one bake with the same rule.
+  BackFaceRule backFaces = BackFaceRule::Shading;
   const struct Visibility* previous = nullptr;  // level-1 result whose rays are reused, or null
   // Only vertices in [vertexBegin, vertexEnd) are traced (others get empty rows): the unit of work
   // a cluster worker is handed. Partial results over disjoint ranges join with mergeVisibility.

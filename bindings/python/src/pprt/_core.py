@@ -899,6 +899,7 @@ _INT_OPTIONS = {
     "threads",
 }
 _FLOAT_OPTIONS = {"threshold", "max_memory"}
+_STRING_OPTIONS = {"back_faces"}
 
 
 class _InterruptGuard:
@@ -1065,7 +1066,7 @@ def bake(
     progressive: Optional[bool] = None,
     on_level: Optional[Callable[[Transport, LevelInfo], Optional[bool]]] = None,
     on_progress: Optional[Callable[[int, str, float, float], Optional[bool]]] = None,
-    **options: Union[int, float, bool],
+    **options: Union[int, float, bool, str],
 ) -> Transport:
     """Bakes the scene's transport (the GIL is released while the library works).
 
@@ -1081,8 +1082,10 @@ def bake(
             fifth argument also gets the live counters, a :class:`BakeProgress` (rays traced,
             bounce, bounce cap).
         **options: the library's other bake options: ``overlap``, ``skip_horizon``, ``skip_grey``,
-            ``skip_unoccluded``, ``adaptive``, ``reuse_rays``, ``threads`` (ints/bools) and
-            ``max_memory`` (bytes).
+            ``skip_unoccluded``, ``adaptive``, ``reuse_rays``, ``threads`` (ints/bools),
+            ``max_memory`` (bytes) and ``back_faces``: which side of a hit surface reflects,
+            ``"shading"`` (default: the shading normal's, as Mitsuba and pbrt) or ``"winding"`` (the
+            triangle's winding: energy-conserving on closed, consistently wound meshes).
 
     Returns:
         The final level's :class:`Transport`, with the bake's JSON report in ``transport.report``.
@@ -1099,13 +1102,20 @@ def bake(
         progressive = on_level is not None
     ints: dict = {"level": level, "bounces": bounces, "progressive": progressive}
     floats: dict = {"threshold": threshold}
+    strings: dict = {}
     for k, v in options.items():
         if k in _INT_OPTIONS:
             ints[k] = v
         elif k in _FLOAT_OPTIONS:
             floats[k] = v
+        elif k in _STRING_OPTIONS:
+            if not isinstance(v, str):
+                raise _bad(f"bake option {k!r} must be a string, got {v!r}")
+            strings[k] = v
         else:
-            known = ", ".join(sorted((_INT_OPTIONS | _FLOAT_OPTIONS) - {"level", "bounces", "progressive", "threshold"}))
+            known = ", ".join(
+                sorted((_INT_OPTIONS | _FLOAT_OPTIONS | _STRING_OPTIONS) - {"level", "bounces", "progressive", "threshold"})
+            )
             raise TypeError(f"bake() got an unknown option {k!r} (known: {known})")
 
     dev = scene.device
@@ -1120,6 +1130,8 @@ def bake(
             _check(lib.pprtSetBakeInt(b, k.encode(), int(v)), d)
         for k, v in floats.items():
             _check(lib.pprtSetBakeFloat(b, k.encode(), float(v)), d)
+        for k, v in strings.items():
+            _check(lib.pprtSetBakeString(b, k.encode(), v.encode()), d)
         guard = _InterruptGuard()
         state = _BakeState(dev, on_level, on_progress, guard)
         state.bake = b

@@ -102,6 +102,7 @@ _signatures = {
     "pprtReleaseBake": (_err, [_p]),
     "pprtSetBakeInt": (_err, [_p, c_char_p, c_int64]),
     "pprtSetBakeFloat": (_err, [_p, c_char_p, c_double]),
+    "pprtSetBakeString": (_err, [_p, c_char_p, c_char_p]),
     "pprtSetBakeLevelCallback": (_err, [_p, LEVEL_CALLBACK, c_void_p]),
     "pprtSetBakeProgressCallback": (_err, [_p, PROGRESS_CALLBACK, c_void_p]),
     "pprtCommitBake": (_err, [_p]),
