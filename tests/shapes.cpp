@@ -4,6 +4,7 @@
 #include <array>
 #include <cmath>
 #include <map>
+#include <random>
 #include <stdexcept>
 
 #include <OpenMesh/Core/IO/MeshIO.hh>
@@ -97,21 +98,32 @@ Mesh plane(double halfSize, int n) {
   return m;
 }
 
-Mesh torus(double R, double r, int nu, int nv) {
+Mesh torus(double R, double r, int nu, int nv, double jitter) {
   Mesh m;
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<double> uni(-1.0, 1.0);
   for (int i = 0; i < nu; ++i)
     for (int j = 0; j < nv; ++j) {
-      const double u = 2 * M_PI * i / nu, v = 2 * M_PI * j / nv;
+      const double u = 2 * M_PI * (i + jitter * uni(rng)) / nu, v = 2 * M_PI * (j + jitter * uni(rng)) / nv;
       const double w = R + r * std::cos(v);
       m.positions.insert(m.positions.end(), {float(w * std::cos(u)), float(r * std::sin(v)), float(w * std::sin(u))});
     }
   auto id = [&](int i, int j) { return uint32_t((i % nu) * nv + (j % nv)); };
   for (int i = 0; i < nu; ++i)
     for (int j = 0; j < nv; ++j) {
-      // d/du x d/dv points outward for this parametrisation when wound (i,j) (i,j+1) (i+1,j+1).
       const uint32_t a = id(i, j), b = id(i + 1, j), c = id(i + 1, j + 1), d = id(i, j + 1);
-      m.triangles.insert(m.triangles.end(), {a, d, c, a, c, b});
+      m.triangles.insert(m.triangles.end(), {a, c, b, a, d, c});
     }
+  // Outward: the signed volume (the sum of p0 . (p1 x p2) / 6) is positive.
+  auto P = [&](uint32_t k) { return std::array<double, 3>{m.positions[3 * k], m.positions[3 * k + 1], m.positions[3 * k + 2]}; };
+  double volume = 0;
+  for (size_t t = 0; t < m.triangles.size(); t += 3) {
+    const auto p0 = P(m.triangles[t]), p1 = P(m.triangles[t + 1]), p2 = P(m.triangles[t + 2]);
+    volume += p0[0] * (p1[1] * p2[2] - p1[2] * p2[1]) + p0[1] * (p1[2] * p2[0] - p1[0] * p2[2]) +
+              p0[2] * (p1[0] * p2[1] - p1[1] * p2[0]);
+  }
+  if (volume < 0)
+    for (size_t t = 0; t < m.triangles.size(); t += 3) std::swap(m.triangles[t + 1], m.triangles[t + 2]);
   return m;
 }
 

@@ -19,8 +19,9 @@ Mesh box(double size, int n, bool inward);
 // A plane (y = 0, normal +Y) of half-size s with n x n quads.
 Mesh plane(double halfSize, int n);
 // A torus about the y axis (major radius R, minor r), nu x nv quads, outward, closed and consistently
-// wound: concave and of genus 1.
-Mesh torus(double R, double r, int nu, int nv);
+// wound: concave and of genus 1. jitter > 0 moves each grid point's angles by up to that fraction
+// of a grid step (seeded, deterministic); on the regular grid every 1-ring is point-symmetric.
+Mesh torus(double R, double r, int nu, int nv, double jitter = 0);
 // An open box: box(size, n, inward) without the triangles of its top (+Y) face whose centres lie
 // within |x|, |z| < hole of the middle (hole >= size / 2 removes the whole top).
 Mesh openBox(double size, int n, double hole, bool inward);

@@ -69,34 +69,6 @@ Mesh cavity(int subdivisions, double capDegrees, double* removedFraction) {
   return m;
 }
 
-// A torus about +Y (major radius R, minor r), nu x nv quads, wound outward: closed, genus 1.
-// Each grid point's angles are jittered by up to `jitter` of a grid step (seeded): on the regular
-// grid every vertex has a point-symmetric 1-ring (see the furnace test).
-Mesh torus(double R, double r, int nu, int nv, double jitter = 0) {
-  Mesh m;
-  std::mt19937 rng(7);
-  std::uniform_real_distribution<double> uni(-1.0, 1.0);
-  for (int i = 0; i < nu; ++i)
-    for (int j = 0; j < nv; ++j) {
-      const double th = 2 * kPi * (i + jitter * uni(rng)) / nu, ph = 2 * kPi * (j + jitter * uni(rng)) / nv;
-      const double w = R + r * std::cos(ph);
-      m.positions.insert(m.positions.end(), {float(w * std::cos(th)), float(r * std::sin(ph)), float(w * std::sin(th))});
-    }
-  auto id = [&](int i, int j) { return uint32_t(((i + nu) % nu) * nv + (j + nv) % nv); };
-  for (int i = 0; i < nu; ++i)
-    for (int j = 0; j < nv; ++j) {
-      const uint32_t a = id(i, j), b = id(i + 1, j), c = id(i + 1, j + 1), d = id(i, j + 1);
-      m.triangles.insert(m.triangles.end(), {a, c, b, a, d, c});
-    }
-  // Outward: the signed volume (sum of p0 . (p1 x p2) / 6) is positive.
-  double vol = 0;
-  for (size_t t = 0; t < m.triangles.size(); t += 3)
-    vol += dot(position(m, m.triangles[t]), cross(position(m, m.triangles[t + 1]), position(m, m.triangles[t + 2])));
-  if (vol < 0)
-    for (size_t t = 0; t < m.triangles.size(); t += 3) std::swap(m.triangles[t + 1], m.triangles[t + 2]);
-  return m;
-}
-
 struct Stats {
   double mean = 0, worst = 0, rms = 0, minimum = 1e300, maximum = -1e300;
 };
@@ -380,12 +352,8 @@ TEST_CASE("interreflection: a spherical cavity under a constant sky converges to
 // ---- 2. white furnace ---------------------------------------------------------------------------
 //
 // A closed, consistently wound torus (concave, genus 1), albedo 1, constant sky L = 1: once every
-// bounce is summed the radiance is L everywhere. The torus's grid angles are jittered (torus()): on
-// the regular grid every vertex has a point-symmetric 1-ring, SceneBvh's tangential inset
-// (ring centroid - p, normal part removed) is rounding noise there, and normalising it can point
-// the inset back along -N and cancel the lift: the ray origin is then the vertex itself (measured on
-// the regular 48 x 24 torus: 8 vertices on the 45-degree diagonals of the equators, origin == p,
-// rays hitting their own triangles at t ~ 0, radiance down to 0.70 under either rule).
+// bounce is summed the radiance is L everywhere. The torus's grid angles are jittered here; the
+// regular grid, where every 1-ring is point-symmetric, has a test of its own below.
 //
 // Measured (48 x 24 jittered torus, 1152 vertices, adaptive threshold 1e-7):
 //   winding: back-face hits 0; every vertex within 1e-6 of 1 at levels 2 and 3 (float rounding);
@@ -395,7 +363,7 @@ TEST_CASE("interreflection: a spherical cavity under a constant sky converges to
 //            under the shading rule: mean 0.99911 +- 0.00011 (64 paths, 40 bounces).
 TEST_CASE("interreflection: white furnace on a closed torus: the winding rule conserves energy, the shading rule does not",
           "[interreflection][furnace]") {
-  const SceneData s = pprt_test::toScene(torus(1.0, 0.45, 48, 24, 0.25), 1.0f);
+  const SceneData s = pprt_test::toScene(pprt_test::torus(1.0, 0.45, 48, 24, 0.25), 1.0f);
   for (int level : {2, 3}) {
     BakeResult w = bakeScene(s, level, 1000, true, 1e-7, BackFaceRule::Winding);
     BakeResult sh = bakeScene(s, level, 1000, true, 1e-7, BackFaceRule::Shading);
@@ -439,6 +407,20 @@ TEST_CASE("interreflection: white furnace on a closed torus: the winding rule co
   CHECK(worstW < 1e-9);
   CHECK(rs.backFaceHits > 0);
   CHECK(meanS < 1 - 3 * seS);
+}
+
+// On the regular grid every vertex's 1-ring is point-symmetric, so SceneBvh's inset of the ray
+// origin toward the ring's centroid is rounding noise, whose direction can be the normal's own:
+// it cancelled the lift on 8 vertices (origin on the vertex, rays hitting its own triangles at
+// t ~ 0, radiance 0.70-0.99 under either rule) and cost up to 7e-4 on 13 more, before the inset
+// was skipped where it is under 1e-6 of the ring's size. Measured since: every vertex within 1e-6.
+TEST_CASE("interreflection: white furnace on the regular torus grid (point-symmetric 1-rings)", "[interreflection][furnace]") {
+  const SceneData s = pprt_test::toScene(pprt_test::torus(1.0, 0.45, 48, 24), 1.0f);
+  BakeResult w = bakeScene(s, 2, 1000, true, 1e-7, BackFaceRule::Winding);
+  const Stats ws = relativeErrors(relightHost(*w.transport, constantLight(2, 1.0f)), s, 1.0);
+  INFO("regular torus, winding rule, level 2: worst " << ws.worst << ", mean " << ws.mean);
+  CHECK(w.levels[0].backFaceHits == 0);
+  CHECK(ws.worst < 1e-5);
 }
 
 // ---- 3. form factors ----------------------------------------------------------------------------
@@ -613,7 +595,7 @@ TEST_CASE("interreflection: rotating the mesh and the sky together leaves the ra
 TEST_CASE("interreflection: back_faces through the C API; the default is the shading rule, bit for bit", "[interreflection][api]") {
   PPRTDevice dev = nullptr;
   REQUIRE(pprtNewDevice("verbose=0", &dev) == PPRT_ERROR_NONE);
-  const SceneData torusScene = pprt_test::toScene(torus(1.0, 0.45, 24, 12, 0.25), 1.0f);
+  const SceneData torusScene = pprt_test::toScene(pprt_test::torus(1.0, 0.45, 24, 12, 0.25), 1.0f);
   PPRTScene scene = nullptr;
   REQUIRE(pprtNewSceneFromArrays(dev, torusScene.positions.data(), torusScene.vertexCount(), torusScene.triangles.data(),
                                  torusScene.triangleCount(), nullptr, &scene) == PPRT_ERROR_NONE);

@@ -49,25 +49,33 @@ SceneBvh::SceneBvh(RTCDevice device, const SceneData& scene, RTCBuildQuality qua
   // Inset toward the 1-ring: the tangential part of (mean of incident triangle centroids - p),
   // scaled to the offset; then lifted by the offset along the normal. Summed relative to the centre,
   // so a translated scene (by an amount its coordinates carry exactly) gets the same origins.
+  // Where the 1-ring is point-symmetric (a regular grid) the tangential part is rounding noise whose
+  // direction is arbitrary, along the normal included, which could cancel the lift: it is used only
+  // when it is more than 1e-6 of the ring's size.
   origins_.assign(3 * nv, 0.0);
-  std::vector<double> ring(4 * nv, 0.0);  // centroid sum (3) and count
+  std::vector<double> ring(5 * nv, 0.0);  // centroid sum (3), count, sum of centroid distances
   auto rel = [&](uint32_t v, int k) { return double(scene.positions[3 * size_t(v) + size_t(k)]) - centre_[k]; };
   for (size_t t = 0; t < scene.triangleCount(); ++t) {
     const uint32_t* f = &scene.triangles[3 * t];
+    double c[3];
     for (int k = 0; k < 3; ++k) {
-      double c = (rel(f[0], k) + rel(f[1], k) + rel(f[2], k)) / 3.0;
-      for (int i = 0; i < 3; ++i) ring[4 * f[i] + size_t(k)] += c;
+      c[k] = (rel(f[0], k) + rel(f[1], k) + rel(f[2], k)) / 3.0;
+      for (int i = 0; i < 3; ++i) ring[5 * f[i] + size_t(k)] += c[k];
     }
-    for (int i = 0; i < 3; ++i) ring[4 * f[i] + 3] += 1.0;
+    for (int i = 0; i < 3; ++i) {
+      ring[5 * f[i] + 3] += 1.0;
+      ring[5 * f[i] + 4] += length(Vec3(c[0] - rel(f[i], 0), c[1] - rel(f[i], 1), c[2] - rel(f[i], 2)));
+    }
   }
   for (size_t v = 0; v < nv; ++v) {
     const Vec3 p(rel(uint32_t(v), 0), rel(uint32_t(v), 1), rel(uint32_t(v), 2));
     Vec3 n(scene.normals[3 * v], scene.normals[3 * v + 1], scene.normals[3 * v + 2]);
     Vec3 o = p + n * offset_;
-    if (ring[4 * v + 3] > 0) {
-      Vec3 d = Vec3(ring[4 * v], ring[4 * v + 1], ring[4 * v + 2]) / ring[4 * v + 3] - p;
+    if (ring[5 * v + 3] > 0) {
+      Vec3 d = Vec3(ring[5 * v], ring[5 * v + 1], ring[5 * v + 2]) / ring[5 * v + 3] - p;
       d = d - n * dot(d, n);
-      if (dot(d, d) > 0) o += normalize(d) * offset_;
+      const double size = ring[5 * v + 4] / ring[5 * v + 3];
+      if (dot(d, d) > 1e-12 * size * size) o += normalize(d) * offset_;
     }
     origins_[3 * v] = o.x;
     origins_[3 * v + 1] = o.y;
