@@ -38,7 +38,6 @@
 #include "reference/reference.h"
 #include "scene/scene.h"
 #include "sphere/cells.h"
-#include "time_vs_error_plot.h"
 #include "transport/bake.h"
 #include "visibility/visibility.h"
 
@@ -169,62 +168,6 @@ void writeCsv(const std::string& path, const std::vector<Row>& rows) {
                  r.truncation.relRmse, r.interp.relRmse, r.visibility.relRmse, r.residual.relRmse, r.referenceMs / 1e3);
   }
   std::fclose(f);
-}
-
-void drawPlot(const std::string& path, const std::vector<Row>& rows, const std::vector<MeshCase>& meshes,
-              const std::vector<EnvCase>& envs, const std::string& caption) {
-  const int cols = int(envs.size()), rowsN = int(meshes.size());
-  const int panelW = 470, panelH = 360, marginL = 70, marginT = 110, gapX = 60, gapY = 100, legendH = 60;
-  tve::Canvas c(marginL + cols * panelW + (cols - 1) * gapX + 30, marginT + rowsN * panelH + (rowsN - 1) * gapY + 60 + legendH);
-  const tve::Rgb colors[] = {{31, 119, 180}, {255, 127, 14}, {44, 160, 44}, {214, 39, 40}, {148, 103, 189}};
-  const tve::Rgb ink{30, 30, 30};
-  c.text(marginL, 14, "pprt: bake time vs relative RMSE against a path-traced reference", ink, 2.2);
-  c.text(marginL, 44, caption, {90, 90, 90}, 1.4);
-  // Common ranges.
-  double tMin = 1e300, tMax = 0, eMin = 1e300, eMax = 0;
-  for (const Row& r : rows) {
-    tMin = std::min(tMin, r.bakeMs / 1e3);
-    tMax = std::max(tMax, r.bakeMs / 1e3);
-    if (r.total.relRmse > 0) eMin = std::min(eMin, 100 * r.total.relRmse);
-    eMax = std::max(eMax, 100 * r.total.relRmse);
-  }
-  if (rows.empty()) return;
-  double x0 = std::pow(10.0, std::floor(std::log10(tMin))), x1 = std::pow(10.0, std::ceil(std::log10(tMax)));
-  double y0 = std::pow(10.0, std::floor(std::log10(std::max(eMin, 1e-3)))), y1 = std::pow(10.0, std::ceil(std::log10(eMax)));
-  for (int mi = 0; mi < rowsN; ++mi)
-    for (int ei = 0; ei < cols; ++ei) {
-      tve::LogPanel p{double(marginL + ei * (panelW + gapX)), double(marginT + mi * (panelH + gapY)), double(panelW),
-                      double(panelH), x0, x1, y0, y1};
-      p.axes(c, meshes[size_t(mi)].name + " / " + envs[size_t(ei)].name, "bake time [s]", "rel. RMSE [%]");
-      // The goal: 2%.
-      if (2.0 > y0 && 2.0 < y1) {
-        c.line(p.left, p.py(2.0), p.left + p.width, p.py(2.0), {120, 120, 120}, 1.0, 6);
-        c.text(p.left + 4, p.py(2.0) - 13, "2% goal", {110, 110, 110}, 1.3);
-      }
-      for (size_t k = 0; k < kConfigs.size(); ++k) {
-        std::vector<std::pair<double, double>> pts;
-        for (const Row& r : rows)
-          if (r.mesh == meshes[size_t(mi)].name && r.env == envs[size_t(ei)].name && r.config == kConfigs[k].name)
-            pts.emplace_back(r.bakeMs / 1e3, std::max(100 * r.total.relRmse, y0 * 1.0001));
-        p.series(c, pts, colors[k], int(k % 3), kConfigs[k].adaptive ? 5 : 0);
-        // Level labels along the adaptive curve.
-        if (kConfigs[k].adaptive)
-          for (size_t i = 0; i < pts.size(); ++i)
-            if (p.inside(pts[i].first, pts[i].second))
-              c.text(p.px(pts[i].first) + 5, p.py(pts[i].second) + 3, "L" + std::to_string(i), colors[k], 1.2);
-      }
-    }
-  // Legend.
-  double lx = marginL, ly = c.height() - legendH + 10;
-  for (size_t k = 0; k < kConfigs.size(); ++k) {
-    std::string name = kConfigs[k].adaptive ? "adaptive (threshold 1e-3, cap 8)" : "bounce cap " + std::to_string(kConfigs[k].cap);
-    c.line(lx, ly + 6, lx + 30, ly + 6, colors[k], 1.8, kConfigs[k].adaptive ? 5 : 0);
-    c.marker(lx + 15, ly + 6, colors[k], int(k % 3));
-    c.text(lx + 38, ly, name, ink, 1.5);
-    lx += 60 + tve::Canvas::textWidth(name, 1.5);
-  }
-  c.text(marginL, ly + 24, "points: levels 0..5 (6*4^r cells), left to right; error against the reference at 8 bounces", {90, 90, 90}, 1.4);
-  if (!c.writePng(path)) std::fprintf(stderr, "cannot write %s\n", path.c_str());
 }
 
 std::string hostName() {
@@ -360,7 +303,7 @@ int main(int argc, char** argv) {
             const int cap = std::min(bc.adaptive ? rep.bouncesRun : bc.cap, kRefBounces);
             row.total = bakeStats(rgb, R, 0, kRefBounces);
             const double mean8 = row.total.meanReference;
-            row.sameBounces = bakeStats(rgb, R, 0, cap);  // relative to its own reference's mean, as DESIGN §1
+            row.sameBounces = bakeStats(rgb, R, 0, cap);  // relative to its own reference's mean
             row.lighting = referenceDifference(R, cellSlot, cap);
             row.truncation = referenceDifference(R, 0, cap);
             if (interp && cap > 0) row.interp = referenceDifference(rs.interp, 1, cap);
@@ -471,17 +414,12 @@ int main(int argc, char** argv) {
 
     const double loadEnd = loadAverage();
     // Outputs.
-    std::string csv = out + "/time_vs_error.csv", png = out + "/time_vs_error.png", md = out + "/time_vs_error.md";
+    std::string csv = out + "/time_vs_error.csv", md = out + "/time_vs_error.md";
     writeCsv(csv, rows);
-    std::vector<Row> sweep;
+    std::vector<Row> sweep;  // the sweep's rows, without the headline's
     for (const Row& r : rows)
       if (r.mesh != "bunny (full)") sweep.push_back(r);
-    char caption[512];
-    std::snprintf(caption, sizeof caption,
-                  "albedo 0.8; reference: 8 bounces, %lld (bunny) / %lld (dragon) MIS paths per vertex; %d threads, %s",
-                  (long long)meshes[0].spp, (long long)meshes.back().spp, threads, hostName().c_str());
-    drawPlot(png, sweep, meshes, envs, caption);
-    std::printf("\nwrote %s, %s\n", csv.c_str(), png.c_str());
+    std::printf("\nwrote %s (plot it with bench/plot_time_vs_error.py)\n", csv.c_str());
 
     // Markdown summary.
     std::ofstream m(md);
@@ -496,7 +434,8 @@ int main(int argc, char** argv) {
       << hardwareThreads() << " cores; the sweep itself keeps " << threads
       << " threads busy, and a load well above that means the machine was shared and the times are upper bounds). "
       << "Full data: [time_vs_error.csv](time_vs_error.csv).\n\n"
-      << "![bake time vs relative RMSE](time_vs_error.png)\n\n"
+      << "![bake time vs relative RMSE](time_vs_error.png)\n\n(The plot: `bench/plot_time_vs_error.py`, "
+         "matplotlib over the CSV.)\n\n"
       << "Error = per-vertex luminance against a path-traced reference (`lib/reference`: double precision, "
          "continuous sphere, true hit points, 8 bounces, next-event estimation + cosine sampling with MIS), "
          "relative RMSE = RMSE / mean reference luminance with the reference's noise removed "
@@ -504,7 +443,7 @@ int main(int argc, char** argv) {
          "(BVH, trace, DS, IR); relight: `relightHost` (device relight and read-back); peak: process peak RSS "
          "(and the bake's own rise above the RSS before it). Error columns: fractions of the mean luminance of "
          "the 8-bounce reference, except *same-bounce*, relative to the reference with the bake's bounce cap "
-         "(the adaptive bake: the bounces it ran), as DESIGN §1's prototype figures are.\n\n";
+         "(the adaptive bake: the bounces it ran).\n\n";
     if (!headRows.empty()) {
       m << "## Headline: the Stanford bunny (35,947 vertices), level " << headRows[0].level
         << ", Eucalyptus Grove\n\nReference: " << headlineSpp << " paths per vertex, " << fmt("%.1f", headRefMs / 1e3)

@@ -1,4 +1,4 @@
-/* Host/device shared math (DESIGN §1-§2). Valid as OpenCL C 1.2 and as C++17, so the kernels and the
+/* Host/device shared math (docs/design.md). Valid as OpenCL C 1.2 and as C++17, so the kernels and the
  * host tests evaluate the very same formula: on the host the functions are templates (double for
  * the reference, float to reproduce the kernels' rounding), in OpenCL they are plain float.
  * Keep function bodies to the C99 subset both languages accept (no references, no auto, no

@@ -12,7 +12,7 @@ PKGS=(
   catch2
   libcli11-dev libstb-dev nlohmann-json3-dev
   libpng-dev libfreetype-dev fonts-dejavu-core
-  python3 python3-dev python3-pip python3-venv
+  python3 python3-dev python3-pip python3-venv python3-matplotlib
 )
 SUDO=""
 if [ "$(id -u)" -ne 0 ]; then SUDO="sudo"; fi

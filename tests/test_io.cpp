@@ -1,4 +1,4 @@
-// The .pprt file and the radiance PLY (DESIGN §5): exact round trips, every kind of damage reported
+// The .pprt file and the radiance PLY (docs/design.md, ".pprt files"): exact round trips, every kind of damage reported
 // by name, atomic writes.
 #include <catch2/catch.hpp>
 #include <sys/wait.h>

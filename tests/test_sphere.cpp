@@ -1,4 +1,4 @@
-// Direction cells (lib/sphere, DESIGN §2): tiling, nesting of cells and samples, the exact
+// Direction cells (lib/sphere, docs/design.md, "Direction cells"): tiling, nesting of cells and samples, the exact
 // clipped-cosine integral (kernels/pprt_shared.h) in double and float, trace directions.
 #include <catch2/catch.hpp>
 

@@ -354,7 +354,7 @@ TEST_CASE("stability: degenerate, sliver and zero-area triangles, duplicates, no
 
 namespace {
 
-// Double-precision host transport: DS then IR bounces from the same visibility (DESIGN §1).
+// Double-precision host transport: DS then IR bounces from the same visibility (docs/design.md, "What is computed").
 std::vector<double> hostTransport(const SceneData& s, const Visibility& vis, int bounces) {
   const CellLevel& cl = cellLevel(vis.level);
   const size_t nv = s.vertexCount(), cells = size_t(cl.count);

@@ -14,7 +14,7 @@
  * message for that device (NULL device: the last failed device creation or load without a device).
  *
  * Layout of transport data: float32, [channel][vertex][cell], channels = 1 (grey albedo) or 3 (RGB).
- * Cells are the direction cells of DESIGN §2: level r has 6*4^r cells, cell j's children at r+1 are
+ * Cells are the direction cells of docs/design.md, "Direction cells": level r has 6*4^r cells, cell j's children at r+1 are
  * 4j..4j+3, faces ordered as OpenEXR's cube map (+X, -X, +Y, -Y, +Z, -Z).
  * C99; no OpenCL header is needed to include this file.
  */
@@ -190,7 +190,7 @@ PPRT_API PPRTError pprtGetTransportInt(PPRTTransport transport, const char* name
 PPRT_API PPRTError pprtReadTransport(PPRTTransport transport, float* values, size_t count);
 /* The device buffer holding the transport (layout as above), not retained. */
 PPRT_API PPRTError pprtGetTransportCLBuffer(PPRTTransport transport, struct _cl_mem** buffer);
-/* .pprt file (DESIGN §5), written atomically; it also stores the geometry for relighting. */
+/* .pprt file (docs/design.md, ".pprt files"), written atomically; it also stores the geometry for relighting. */
 PPRT_API PPRTError pprtSaveTransport(PPRTTransport transport, const char* path);
 PPRT_API PPRTError pprtLoadTransport(PPRTDevice device, const char* path, PPRTTransport* transport);
 /* Copies 3*vertices floats ("positions", "normals") or 3*triangles indices via pprtGetTransportTriangles. */
@@ -227,7 +227,7 @@ PPRT_API PPRTError pprtRelightArray(PPRTTransport transport, const float* light,
  * enqueues and returns without waiting. */
 PPRT_API PPRTError pprtRelightCL(PPRTTransport transport, struct _cl_mem* light, size_t lightOffset,
                                  struct _cl_mem* out, size_t outOffset, struct _cl_command_queue* queue);
-/* PLY of DESIGN §5: geometry, float red green blue (radiance), nx ny nz. Atomic write. */
+/* PLY of docs/design.md, ".pprt files": geometry, float red green blue (radiance), nx ny nz. Atomic write. */
 PPRT_API PPRTError pprtSaveRadiancePLY(PPRTTransport transport, const float* rgb, size_t count, const char* path);
 
 /* ---- render (images) ------------------------------------------------------------------- */
@@ -311,7 +311,7 @@ typedef enum PPRTReferenceSampling {
 PPRT_API PPRTError pprtReferenceRadiance(PPRTScene scene, PPRTEnvironment env, int bounces, int64_t samples,
                                          uint64_t seed, PPRTReferenceSampling sampling, int threads, float* rgb,
                                          float* stdError, size_t count);
-/* The radiance PLY of DESIGN §5 for a scene's geometry and normals (e.g. of pprtReferenceRadiance).
+/* The radiance PLY of docs/design.md, ".pprt files" for a scene's geometry and normals (e.g. of pprtReferenceRadiance).
  * Atomic write. */
 PPRT_API PPRTError pprtSaveSceneRadiancePLY(PPRTScene scene, const float* rgb, size_t count, const char* path);
 

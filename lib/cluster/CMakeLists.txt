@@ -1,4 +1,4 @@
-# The MPI cluster layer (DESIGN §7): its own static target on top of the engine, so the core
+# The MPI cluster layer (docs/cluster.md): its own static target on top of the engine, so the core
 # library (libpprt, pprt_core) never links MPI.
 find_package(MPI REQUIRED COMPONENTS CXX)
 file(GLOB PPRT_CLUSTER_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp)

@@ -1,4 +1,4 @@
-// pprt-cluster: the progressive bake on an MPI cluster (DESIGN §7; Santos, Valentim, Fernandes,
+// pprt-cluster: the progressive bake on an MPI cluster (docs/cluster.md; Santos, Valentim, Fernandes,
 // "Parallel Progressive Precomputed Radiance Transfer"). Rank 0 is the master, the others workers;
 // every rank loads the scene and has its own OpenCL device and Embree device.
 //

@@ -1,4 +1,4 @@
-// zlib blocks for broadcasts (DESIGN §7): data is cut into blocks of at most blockBytes raw bytes,
+// zlib blocks for broadcasts (docs/cluster.md): data is cut into blocks of at most blockBytes raw bytes,
 // each compressed on its own (compress2, level 1: the paper's choice of zlib, at the speed level,
 // which pays for itself on Gigabit Ethernet), so a broadcast is a pipeline of messages that each stay
 // far below MPI's int count limit, and the receiver can decompress block k while k+1 is in flight.

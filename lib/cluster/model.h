@@ -1,4 +1,4 @@
-// The threshold model (DESIGN §7; the paper's open problem, §3.3 and §5): for the last level,
+// The threshold model (docs/cluster.md; the paper's open problem, §3.3 and §5): for the last level,
 // predict V1's time (IR on the workers, T_{b-1} broadcast before every bounce) and V2's (IR on the
 // master, overlapped with nothing) from measured costs, so `--mode auto` can pick the faster.
 #pragma once

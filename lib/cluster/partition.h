@@ -1,4 +1,4 @@
-// Task partitioning for the cluster (DESIGN §7): the master hands out ranges on demand, large first
+// Task partitioning for the cluster (docs/cluster.md): the master hands out ranges on demand, large first
 // and shrinking over a pass (Freisleben et al. 1997, adaptive partitioning), so the last worker to
 // finish does not straggle behind a big task.
 #pragma once

@@ -1,4 +1,4 @@
-// The cluster timeline (DESIGN §7, the paper's Figure 7): per rank, the busy intervals of each pass
+// The cluster timeline (docs/cluster.md, the paper's Figure 7): per rank, the busy intervals of each pass
 // and level, as CSV and as a PNG; plus each level's publication time (the paper's Table 2).
 #pragma once
 #include <string>

@@ -1,4 +1,4 @@
-// Environment maps (DESIGN §3): loading (OpenEXR lat-long and cube, Radiance .hdr, .pfm), layouts
+// Environment maps (docs/design.md, "Environment maps"): loading (OpenEXR lat-long and cube, Radiance .hdr, .pfm), layouts
 // (lat-long, OpenEXR cube, Debevec vertical cross, Debevec angular probe), rotation about +Y, and
 // the projection onto level-r cells: the mean radiance of each cell, integrating the texels it
 // covers with their exact solid angles.
@@ -42,7 +42,7 @@ std::vector<float> projectEnvironment(const EnvironmentMap& env, int level);
 std::array<float, 3> lookupEnvironment(const EnvironmentMap& env, const Vec3& d);
 
 // As loadEnvironment, but clampInvalid = true replaces NaN, -Inf and negative texels by 0 and +Inf
-// by the largest finite texel instead of throwing (DESIGN §3: "or clamped, if the user asks").
+// by the largest finite texel instead of throwing (clamping is the user's choice).
 EnvironmentMap loadEnvironment(const std::string& spec, const std::string& layout, bool clampInvalid);
 
 // Levels 0..maxLevel from one pass, [level][cell][rgb]. Every level is the solid-angle-weighted mean

@@ -1,4 +1,4 @@
-// Layout geometry (SOURCES.md §2, DESIGN §3): lat-long and cube as OpenEXR's ImfEnvmap.h (written
+// Layout geometry (SOURCES.md §2, docs/design.md, "Environment maps"): lat-long and cube as OpenEXR's ImfEnvmap.h (written
 // out in double here, and checked against ImfEnvmap.h by tests/test_envmap.cpp), HDR Shop's vertical
 // cross, Debevec's angular probe. Also the bilinear lookup and the public pixel mappings.
 #include "envmap/layout.h"

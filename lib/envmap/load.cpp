@@ -1,4 +1,4 @@
-// Loading environment maps (DESIGN §3): "constant:R,G,B", OpenEXR (scanline or tiled, level 0),
+// Loading environment maps (docs/design.md, "Environment maps"): "constant:R,G,B", OpenEXR (scanline or tiled, level 0),
 // Radiance .hdr (decoded by stb_image after our own header and scanline checks), .pfm. Files are
 // recognised by their magic number, not their extension. Layout: the caller's, else the file's
 // envmap attribute, else the aspect ratio.

@@ -1,4 +1,4 @@
-// Projection of an environment map onto the direction cells (DESIGN §3): L_j = (1/Omega_j) times the
+// Projection of an environment map onto the direction cells (docs/design.md, "Environment maps"): L_j = (1/Omega_j) times the
 // integral of the map over cell j, the map being piecewise constant on its texels.
 //
 // How: every texel (split into k x k sub-texels when texels are not small against the cells) is

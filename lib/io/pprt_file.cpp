@@ -1,4 +1,4 @@
-// The .pprt transport file and the radiance PLY (DESIGN §5). The reader trusts nothing: every size
+// The .pprt transport file and the radiance PLY (docs/design.md, ".pprt files"). The reader trusts nothing: every size
 // in the file is checked against the file's length (and zlib's largest possible expansion) before
 // anything is allocated, so a corrupt or hostile file costs an error message, not gigabytes.
 #include "io/pprt_file.h"

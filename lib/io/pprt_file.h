@@ -1,4 +1,4 @@
-// The .pprt transport file (DESIGN §5) and the radiance PLY. Every writer writes to a temporary name
+// The .pprt transport file (docs/design.md, ".pprt files") and the radiance PLY. Every writer writes to a temporary name
 // in the target's folder, fsyncs and renames, so a crash never leaves a torn file under the name.
 #pragma once
 #include <cstdint>

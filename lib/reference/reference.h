@@ -5,7 +5,7 @@
 // scene loading, the environment lookup and Embree (through SceneBvh, for the BVH and the vertex
 // ray origins).
 //
-// Model (DESIGN §1, the same physics the bake discretises): diffuse, one-sided surfaces. For vertex
+// Model (docs/design.md, "What is computed", the same physics the bake discretises): diffuse, one-sided surfaces. For vertex
 // x with normal N and albedo rho, L(x) = rho/pi * integral over the upper hemisphere of N of
 // Li(w) (w.N) dw, sampled cosine-weighted. Li(w) is the environment when the ray escapes; at a hit
 // the shading normal is the barycentric blend of the hit triangle's vertex normals, and the hit

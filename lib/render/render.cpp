@@ -139,7 +139,7 @@ void renderTransport(const Transport& t, const float* vertexRgb, const Environme
   std::vector<uint32_t> tris(t.triangles);
   tris.push_back(0);
   // Face normals oriented to agree with the vertex normals: a hit on the other side is a back face
-  // (surfaces are one-sided, DESIGN §1) and reflects nothing. The geometric side, not the shading
+  // (surfaces are one-sided, docs/design.md, "What is computed") and reflects nothing. The geometric side, not the shading
   // normal's, decides here: at silhouettes shading normals tilt away from the eye on front faces.
   std::vector<float> faceN(3 * nt);
   const bool haveNormals = t.normals.size() == 3 * nv;

@@ -1,4 +1,4 @@
-// Pictures (DESIGN §5 "Images"): the relit mesh seen from a pinhole camera (primary visibility by
+// Pictures (docs/design.md): the relit mesh seen from a pinhole camera (primary visibility by
 // Embree, per-vertex radiance interpolated with the hit's barycentrics, the environment as the
 // background), lat-long previews of an environment and of its projection onto level-r cells, and the
 // image helpers the CLI needs: auto-exposure, sRGB tone mapping, bitmap-font labels, PNG and EXR.

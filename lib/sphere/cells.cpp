@@ -1,4 +1,4 @@
-// Direction cells, their nested samples and the clipped-cosine integral (DESIGN §2, cells.h).
+// Direction cells, their nested samples and the clipped-cosine integral (docs/design.md, "Direction cells", cells.h).
 #include "sphere/cells.h"
 
 #include <array>

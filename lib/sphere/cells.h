@@ -1,4 +1,4 @@
-// Direction cells of the sphere (DESIGN §2): level r has 6*4^r cells, the 2^r x 2^r squares of each
+// Direction cells of the sphere (docs/design.md, "Direction cells"): level r has 6*4^r cells, the 2^r x 2^r squares of each
 // cube face (faces and orientation as OpenEXR's CubeMap: +X, -X, +Y, -Y, +Z, -Z) projected onto the
 // sphere. Cell index j = face*4^r + morton(iu, iv), so the children of cell j are 4j..4j+3 and a
 // level-r array is a prefix-free refinement of level r-1. Each cell has one sample direction; the

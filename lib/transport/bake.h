@@ -27,7 +27,7 @@ struct BakeOptions {
   // contention: measured slower at every level on 2 cores, docs/bench/).
   int overlap = -1;
   bool skipHorizon = true;
-  // Which side of a hit surface reflects (BackFaceRule, DESIGN §1): the shading normal's (default)
+  // Which side of a hit surface reflects (BackFaceRule, docs/design.md, "What is computed"): the shading normal's (default)
   // or the triangle winding's (energy-conserving on closed, consistently wound meshes).
   BackFaceRule backFaces = BackFaceRule::Shading;
   bool skipGrey = true;
