@@ -14,6 +14,11 @@ if [ -z "$skipped" ]; then
 fi
 echo "pprt: $kind skipped:"
 echo "$skipped" | sed 's/^/  /'
+# ctest keeps each test's output, a skipped one's reason included, in Testing/Temporary/LastTest.log.
+if [ "$kind" = ctest ]; then
+  last="$(dirname "$log")/Testing/Temporary/LastTest.log"
+  [ -f "$last" ] && grep -h '^skipped: ' "$last" | sort -u | sed 's/^/  reason: /' || true
+fi
 if [ "${PPRT_NO_SKIP:-0}" = 1 ]; then
   echo "pprt: FAIL: PPRT_NO_SKIP=1 and $kind skipped tests"
   exit 1
