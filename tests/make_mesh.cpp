@@ -1,7 +1,7 @@
 // pprt-test-mesh: writes one of the tests' procedural meshes (tests/shapes.h) through OpenMesh, so the
 // CLI tests bake files the suite made itself.
 //   pprt-test-mesh SHAPE OUT.{ply,obj,off,stl} [--binary]
-//   SHAPE: bumpy:S (bumpy(S) on a ground plane), bumpy-alone:S, torus, bowl:S, open-box, icosphere:S
+//   SHAPE: bumpy:S (bumpy(S) on a ground plane), bumpy-alone:S, torus, open-box, icosphere:S
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
@@ -25,7 +25,6 @@ int main(int argc, char** argv) {
     if (kind == "bumpy") m = pprt_test::bumpy(detail, true);
     else if (kind == "bumpy-alone") m = pprt_test::bumpy(detail, false);
     else if (kind == "torus") m = pprt_test::torus(1.0, 0.4, 48, 24);
-    else if (kind == "bowl") m = pprt_test::bowl(detail);
     else if (kind == "open-box") m = pprt_test::openBox(2.0, 8, 0.26, true);
     else if (kind == "icosphere") m = pprt_test::icosphere(detail);
     else {

@@ -141,18 +141,6 @@ Mesh openBox(double size, int n, double hole, bool inward) {
   return out;
 }
 
-Mesh bowl(int subdivisions) {
-  Mesh s = icosphere(subdivisions, 1.0), out;
-  out.positions = s.positions;
-  for (size_t t = 0; t < s.triangles.size(); t += 3) {
-    double cy = 0;
-    for (int k = 0; k < 3; ++k) cy += s.positions[3 * s.triangles[t + k] + 1];
-    if (cy > 0) continue;
-    out.triangles.insert(out.triangles.end(), {s.triangles[t], s.triangles[t + 2], s.triangles[t + 1]});  // inward
-  }
-  return out;
-}
-
 Mesh bumpy(int subdivisions, bool ground) {
   Mesh m = icosphere(subdivisions, 1.0);
   for (size_t i = 0; i < m.positions.size(); i += 3) {

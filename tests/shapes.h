@@ -25,9 +25,6 @@ Mesh torus(double R, double r, int nu, int nv, double jitter = 0);
 // An open box: box(size, n, inward) without the triangles of its top (+Y) face whose centres lie
 // within |x|, |z| < hole of the middle (hole >= size / 2 removes the whole top).
 Mesh openBox(double size, int n, double hole, bool inward);
-// The lower half of a sphere of radius 1 (y <= 0), an open shell wound so its normals face the
-// centre: a bowl that sees itself.
-Mesh bowl(int subdivisions);
 // A bunny-sized stand-in where size matters: an icosphere of radius ~1 displaced radially by a few
 // smooth bumps (concave folds, self-shadowing), 10 * 4^s + 2 vertices (s = 6: 40,962, the bunny has
 // 35,947; s = 5: 10,242; s = 3: 642), optionally resting on a ground plane.
