@@ -8,8 +8,10 @@
 
 #include "api/handles.h"
 #include "io/pprt_file.h"
-#include "sphere/cells.h"
 #include "pprt/pprt.h"
+#include "reference/reference.h"
+#include "render/render.h"
+#include "sphere/cells.h"
 
 using namespace pprt;
 
@@ -782,7 +784,6 @@ PPRTError pprtSaveRadiancePLY(PPRTTransport transport, const float* rgb, size_t 
 
 // ==== render (images) ======================================================================
 // Kept as its own block at the end of the file (images are a separate stage, lib/render).
-#include "render/render.h"
 
 namespace {
 
@@ -906,7 +907,6 @@ PPRTError pprtWriteImageEXR(const char* path, const float* rgb, int width, int h
 
 // ==== reference (ground truth) =============================================================
 // Its own block at the end of the file: the path-traced reference of lib/reference.
-#include "reference/reference.h"
 
 extern "C" {
 

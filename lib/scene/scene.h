@@ -1,5 +1,5 @@
 // Scene geometry as the bake sees it: positions, triangles, unit normals, albedo, and what loading
-// found (unreferenced vertices, degenerate triangles). DESIGN §4.
+// found (unreferenced vertices, degenerate triangles). docs/design.md, "Meshes".
 #pragma once
 #include <array>
 #include <cstdint>
