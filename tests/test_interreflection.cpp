@@ -14,6 +14,7 @@
 #include "pprt/pprt.h"
 #include "reference/reference.h"
 #include "sphere/cells.h"
+#include "engine_device.h"
 #include "support.h"
 #include "transport/bake.h"
 #include "transport/cl_device.h"
@@ -24,10 +25,7 @@ using pprt_test::Mesh;
 
 namespace {
 
-std::shared_ptr<ClDevice> testDevice() {
-  static std::shared_ptr<ClDevice> dev = std::make_shared<ClDevice>(std::map<std::string, std::string>{}, nullptr);
-  return dev;
-}
+std::shared_ptr<ClDevice> testDevice() { return pprt_test::engineDevice(); }
 
 BakeResult bakeScene(const SceneData& s, int level, int bounces, bool adaptive, double threshold,
                      BackFaceRule rule = BackFaceRule::Shading) {

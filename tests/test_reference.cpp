@@ -12,6 +12,7 @@
 #include "pprt/pprt.h"
 #include "reference/reference.h"
 #include "sphere/cells.h"
+#include "engine_device.h"
 #include "support.h"
 #include "transport/bake.h"
 #include "transport/cl_device.h"
@@ -21,10 +22,7 @@ using pprt_test::Mesh;
 
 namespace {
 
-std::shared_ptr<ClDevice> testDevice() {
-  static std::shared_ptr<ClDevice> dev = std::make_shared<ClDevice>(std::map<std::string, std::string>{}, nullptr);
-  return dev;
-}
+std::shared_ptr<ClDevice> testDevice() { return pprt_test::engineDevice(); }
 
 ReferenceResult trace(const SceneData& s, const RadianceFunction& fn, int bounces, int64_t spp, uint64_t seed = 1,
                       int threads = 2) {

@@ -11,6 +11,7 @@
 #include "pprt/pprt.h"
 #include "reference/reference.h"
 #include "sphere/cells.h"
+#include "engine_device.h"
 #include "support.h"
 #include "transport/bake.h"
 #include "visibility/visibility.h"
@@ -20,10 +21,7 @@ using pprt_test::Mesh;
 
 namespace {
 
-std::shared_ptr<ClDevice> testDevice() {
-  static std::shared_ptr<ClDevice> dev = std::make_shared<ClDevice>(std::map<std::string, std::string>{}, nullptr);
-  return dev;
-}
+std::shared_ptr<ClDevice> testDevice() { return pprt_test::engineDevice(); }
 
 BakeResult bake(const SceneData& s, int level, int bounces, bool adaptive = true, int threads = 2, double threshold = 1e-3) {
   BakeOptions o;

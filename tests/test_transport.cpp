@@ -9,6 +9,7 @@
 #include <numeric>
 
 #include "sphere/cells.h"
+#include "engine_device.h"
 #include "support.h"
 #include "transport/bake.h"
 #include "visibility/visibility.h"
@@ -18,10 +19,7 @@ using pprt_test::Mesh;
 
 namespace {
 
-std::shared_ptr<ClDevice> testDevice() {
-  static std::shared_ptr<ClDevice> dev = std::make_shared<ClDevice>(std::map<std::string, std::string>{}, nullptr);
-  return dev;
-}
+std::shared_ptr<ClDevice> testDevice() { return pprt_test::engineDevice(); }
 
 std::vector<float> constantLight(int level, float r, float g, float b) {
   std::vector<float> l;
