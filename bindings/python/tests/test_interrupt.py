@@ -66,7 +66,7 @@ def test_ctrl_c_in_a_worker_thread_bake_is_left_to_python(device):
 def test_sigint_is_seen_from_library_threads():
     """While the main thread sits in the library, a callback on another thread sees Ctrl-C (through
     the wakeup fd: Python-level handlers only run on the main thread, between bytecodes)."""
-    from pprt._core import _InterruptGuard
+    from pprt._bake import _InterruptGuard
 
     result = {}
     with _InterruptGuard() as guard:

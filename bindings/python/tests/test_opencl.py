@@ -32,6 +32,17 @@ def test_from_queue_rejects_non_queues():
         pprt.Device.from_queue(object())
 
 
+def test_environment_of_the_default_device_relights_a_shared_queue_transport(shared, cl_device):
+    """An environment is data until it is used: one made on the default device relights a transport
+    of a Device.from_queue device, as one made on that device does (the C API would refuse the pair)."""
+    env = pprt.Environment.constant((0.7, 0.8, 1.1))
+    assert env.device.cl_queue_ptr != cl_device.cl_queue_ptr
+    expected = shared.relight(pprt.Environment.constant((0.7, 0.8, 1.1), device=cl_device))
+    np.testing.assert_array_equal(shared.relight(env), expected)
+    np.testing.assert_array_equal(shared.relight(env), expected)  # the kept copy
+    assert float(expected.max()) > 0
+
+
 def test_as_cl_buffer_reads_back_like_to_numpy(cl_queue, shared):
     buf = shared.as_cl_buffer()
     assert isinstance(buf, cl.Buffer)

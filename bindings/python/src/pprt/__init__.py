@@ -12,20 +12,12 @@ Quick start::
     rgb = transport.relight(pprt.Environment.load("rnl_cross.hdr"))   # (V, 3) float32
 """
 
-from ._core import (
-    BakeProgress,
-    Cancelled,
-    Device,
-    Environment,
-    Error,
-    ErrorCode,
-    LevelInfo,
-    Scene,
-    Transport,
-    bake,
-    default_device,
-    library_version,
-)
+from ._bake import BakeProgress, LevelInfo, bake
+from ._device import Device, default_device
+from ._environment import Environment
+from ._errors import Cancelled, Error, ErrorCode, library_version
+from ._scene import Scene
+from ._transport import Transport
 from ._lib import library_path
 
 from ._version import __version__
