@@ -11,9 +11,10 @@ target_compile_options(pprt-bench-skips PRIVATE ${PPRT_WARNINGS})
 add_executable(pprt-bench-progressive bench_progressive.cpp)
 target_link_libraries(pprt-bench-progressive PRIVATE pprt_core)
 target_compile_options(pprt-bench-progressive PRIVATE ${PPRT_WARNINGS})
-# Run time against error (issue 7): reference, sweep, CSV + PNG + markdown under docs/. Long: not a test.
+# Run time against error (issue 7): reference, sweep, CSV + markdown under docs/ (plot_time_vs_error.py
+# draws the PNG). Long: not a test. The reference tracer is in the tools library.
 add_executable(pprt-time-vs-error time_vs_error.cpp)
-target_link_libraries(pprt-time-vs-error PRIVATE pprt_core)
+target_link_libraries(pprt-time-vs-error PRIVATE pprt_tools)
 target_compile_options(pprt-time-vs-error PRIVATE ${PPRT_WARNINGS})
 # pprt-cluster (issue 5): MPI runs on this machine, the model's error, broadcasts, P = 1..4, the paper's
 # cluster predicted; writes docs/cluster_bench.md. Long: a target to run by hand, not a test.

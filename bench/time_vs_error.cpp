@@ -1,5 +1,5 @@
 // pprt-time-vs-error: run time against error (issue 7). For each mesh and environment it computes
-// a path-traced reference (lib/reference: double precision, continuous sphere, 8 bounces), bakes
+// a path-traced reference (lib/tools/reference.cpp: double precision, continuous sphere, 8 bounces), bakes
 // levels 0..5 with bounce caps 0, 1, 2, 4 and the adaptive threshold (cap 8, 1e-3), relights, and
 // reports bake time, relight time, peak memory and the error against the reference: relative RMSE
 // (RMSE of the per-vertex luminance / mean reference luminance, with the reference's own noise
@@ -14,8 +14,9 @@
 //               against the continuous hemisphere; the only error left in direct lighting)
 //   residual    bake - reference with the level's cell means, same cap (visibility sampling and
 //               interpolation together, with whatever they do to each other)
-// Writes CSV, a log-log PNG (bake time on x, relative RMSE on y, one curve per bounce setting, one
-// panel per mesh and environment) and a markdown summary with the command line. Uses internals.
+// Writes CSV (bench/plot_time_vs_error.py plots it: bake time on x, relative RMSE on y, one curve per
+// bounce setting, one panel per mesh and environment) and a markdown summary with the command line.
+// Uses internals.
 //
 // pprt-time-vs-error [--data DIR] [--out DIR] [--threads N] [--spp N] [--headline-spp N] [--quick]
 #include <sys/resource.h>
@@ -35,9 +36,9 @@
 
 #include "core/sysinfo.h"
 #include "envmap/envmap.h"
-#include "reference/reference.h"
 #include "scene/scene.h"
 #include "sphere/cells.h"
+#include "tools/reference.h"
 #include "transport/bake.h"
 #include "visibility/visibility.h"
 

@@ -41,15 +41,24 @@ pprt_module(pprt_sphere DIRS sphere LINKS pprt_base)
 pprt_module(pprt_scene DIRS scene LINKS pprt_base OpenMeshCore)
 pprt_module(pprt_envmap DIRS envmap LINKS pprt_sphere OpenEXR::OpenEXR PkgConfig::STB)
 pprt_module(pprt_io DIRS io LINKS pprt_base ZLIB::ZLIB)
-pprt_module(pprt_engine DIRS visibility transport progressive render reference api
+pprt_module(pprt_engine DIRS visibility transport progressive api
   EXTRA ${PPRT_EMBEDDED_CPP}
-  LINKS pprt_sphere pprt_scene pprt_envmap pprt_io OpenCL::OpenCL embree PkgConfig::STB)
+  LINKS pprt_sphere pprt_scene pprt_envmap pprt_io OpenCL::OpenCL embree)
 
 # Everything, for tests and internal tools.
 add_library(pprt_core INTERFACE)
 target_link_libraries(pprt_core INTERFACE pprt_engine)
 
-# The public shared library: only pprt* symbols are exported (linker version script).
+# The tools (lib/tools/pprt_tools.h): pictures, text, image writers, the reference path tracer and the
+# bake's measurement switches, for the CLI, pprt-cluster, the benchmarks and the tests. Static and not
+# installed: none of it is libpprt's ABI. It links the engine statically because the renderer and the
+# reference tracer read the scene and environment internals.
+pkg_check_modules(FREETYPE REQUIRED IMPORTED_TARGET freetype2)
+pprt_module(pprt_tools DIRS tools
+  LINKS pprt_engine OpenEXR::OpenEXR PkgConfig::STB PkgConfig::FREETYPE)
+
+# The public shared library: only pprt* symbols are exported (linker version script); the tools'
+# pprt* functions live in pprt_tools, not in this library.
 add_library(pprt SHARED api/export.c)
 target_link_libraries(pprt PRIVATE -Wl,--whole-archive pprt_engine -Wl,--no-whole-archive pprt_engine)
 target_link_options(pprt PRIVATE -Wl,--version-script=${CMAKE_CURRENT_SOURCE_DIR}/pprt.map)

@@ -25,7 +25,8 @@ target_compile_definitions(pprt_test_support PRIVATE PPRT_TEST_DATA_DIR="${PPRT_
 
 # Every tests/test_*.cpp is one Catch2 executable. test_<module>*.cpp links only that stage's module
 # (pprt_sphere, pprt_scene, pprt_envmap, pprt_io) when one exists, else everything (pprt_core), so
-# numeric tests reach the stages directly. Each executable gives two ctest entries:
+# numeric tests reach the stages directly; a file that includes a tools/ header links pprt_tools.
+# Each executable gives two ctest entries:
 #   <name>        the cases not tagged [data]: the core suite, which makes everything it reads;
 #   <name>_data   the cases tagged [data], which read the public files under PPRT_DATA_DIR: reported
 #                 skipped by ctest (SKIP_RETURN_CODE 77) when that folder is absent (label "data").
@@ -42,13 +43,16 @@ foreach(src ${PPRT_TEST_SOURCES})
   if(NOT TARGET ${module} OR module STREQUAL "pprt_core")
     set(module pprt_core)
   endif()
+  file(READ ${src} body)
+  if(body MATCHES "#include \"tools/")
+    set(module pprt_tools)  # the tools library (lib/tools) and, through it, the engine
+  endif()
   add_executable(${name} ${src})
   target_link_libraries(${name} PRIVATE ${module} pprt_test_support)
   target_compile_options(${name} PRIVATE ${PPRT_WARNINGS})
   target_compile_definitions(${name} PRIVATE PPRT_TEST_DATA_DIR="${PPRT_SUITE_DATA_DIR}"
     PPRT_TESTS_DIR="${CMAKE_CURRENT_SOURCE_DIR}" PPRT_BINARY_DIR="${CMAKE_BINARY_DIR}")
   # Which suites the file's cases belong to, from their tags (TEST_CASE("name", "[tags]")).
-  file(READ ${src} body)
   string(REGEX MATCHALL "TEST_CASE\\(\"[^\"]*\"([ \t\r\n]*\"[^\"]*\")*,[ \t\r\n]*\"[^\"]*\"" cases "${body}")
   set(core_cases 0)
   set(data_cases 0)

@@ -12,13 +12,13 @@
 #include <random>
 
 #include "pprt/pprt.h"
-#include "reference/reference.h"
 #include "sphere/cells.h"
 #include "engine_device.h"
 #include "support.h"
 #include "transport/bake.h"
 #include "transport/cl_device.h"
 #include "visibility/visibility.h"
+#include "tools/reference.h"
 
 using namespace pprt;
 using pprt_test::Mesh;

@@ -10,12 +10,13 @@
 #include <fstream>
 
 #include "pprt/pprt.h"
-#include "reference/reference.h"
 #include "sphere/cells.h"
 #include "engine_device.h"
 #include "support.h"
 #include "transport/bake.h"
 #include "transport/cl_device.h"
+#include "tools/pprt_tools.h"
+#include "tools/reference.h"
 
 using namespace pprt;
 using pprt_test::Mesh;

@@ -21,9 +21,11 @@
 
 #include "envmap/envmap.h"
 #include "pprt/pprt.h"
-#include "render/render.h"
 #include "sphere/cells.h"
 #include "support.h"
+#include "tools/image.h"
+#include "tools/pprt_tools.h"
+#include "tools/render.h"
 
 namespace fs = std::filesystem;
 

@@ -9,12 +9,13 @@
 #include <nlohmann/json.hpp>
 
 #include "pprt/pprt.h"
-#include "reference/reference.h"
 #include "sphere/cells.h"
 #include "engine_device.h"
 #include "support.h"
 #include "transport/bake.h"
 #include "visibility/visibility.h"
+#include "tools/pprt_tools.h"
+#include "tools/reference.h"
 
 using namespace pprt;
 using pprt_test::Mesh;

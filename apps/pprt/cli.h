@@ -1,4 +1,5 @@
-// Shared pieces of the pprt command-line tool. The CLI uses the public API only (pprt.h/pprt.hpp).
+// Shared pieces of the pprt command-line tool. The CLI uses the C API only: pprt.h/pprt.hpp and the
+// tools' header (lib/tools/pprt_tools.h: pictures, captions, the reference tracer, measurement switches).
 #pragma once
 #include <CLI/CLI.hpp>
 
@@ -9,6 +10,7 @@
 #include <vector>
 
 #include "pprt/pprt.hpp"
+#include "tools/pprt_tools.h"
 
 namespace cli {
 

@@ -83,11 +83,14 @@ int runBake(BakeArgs& a) {
   setInt("threads", a.threads);
   setInt("progressive", a.progressive);
   setInt("overlap", a.noOverlap ? 0 : (a.overlap ? 1 : -1));
-  setInt("skip_horizon", !a.noSkipHorizon);
-  setInt("skip_grey", !a.noSkipGrey);
-  setInt("skip_unoccluded", !a.noSkipUnoccluded);
-  setInt("adaptive", !a.noAdaptive);
-  setInt("reuse_rays", !a.noReuse);
+  auto measure = [&](const char* n, bool off) {
+    pprt::check(pprtToolsSetBakeMeasurement(bake.get(), n, off ? 0 : 1), dev.get());
+  };
+  measure("skip_horizon", a.noSkipHorizon);
+  measure("skip_grey", a.noSkipGrey);
+  measure("skip_unoccluded", a.noSkipUnoccluded);
+  measure("adaptive", a.noAdaptive);
+  measure("reuse_rays", a.noReuse);
   pprt::check(pprtSetBakeString(bake.get(), "back_faces", a.backFaces.c_str()), dev.get());
   if (a.progressive) {
     // Checkpoints next to the output, so a killed bake can be resumed with --resume.
@@ -182,11 +185,11 @@ void addBakeCommand(CLI::App& app, std::function<int()>& run) {
   cmd->add_option("--radiance-out", a.radianceOut, "with --env: radiance PLY (per level: radiance.L{r}.ply)")->capture_default_str();
   cmd->add_option("--report", a.reportPath, "write the JSON report here");
   cmd->add_flag("-q,--quiet", a.quiet, "no progress or report");
-  cmd->add_flag("--no-skip-horizon", a.noSkipHorizon, "trace cells below the horizon too (measurement)");
-  cmd->add_flag("--no-skip-grey", a.noSkipGrey, "compute 3 channels for a grey albedo (measurement)");
-  cmd->add_flag("--no-skip-unoccluded", a.noSkipUnoccluded, "run IR even when nothing is occluded (measurement)");
-  cmd->add_flag("--no-adaptive", a.noAdaptive, "run every bounce up to --bounces (measurement)");
-  cmd->add_flag("--no-reuse-rays", a.noReuse, "progressive: retrace every level's rays (measurement)");
+  cmd->add_flag("--no-skip-horizon", a.noSkipHorizon, "trace cells below the horizon too (measurement)")->group("Measurement (switch a skip off)");
+  cmd->add_flag("--no-skip-grey", a.noSkipGrey, "compute 3 channels for a grey albedo (measurement)")->group("Measurement (switch a skip off)");
+  cmd->add_flag("--no-skip-unoccluded", a.noSkipUnoccluded, "run IR even when nothing is occluded (measurement)")->group("Measurement (switch a skip off)");
+  cmd->add_flag("--no-adaptive", a.noAdaptive, "run every bounce up to --bounces (measurement)")->group("Measurement (switch a skip off)");
+  cmd->add_flag("--no-reuse-rays", a.noReuse, "progressive: retrace every level's rays (measurement)")->group("Measurement (switch a skip off)");
   cmd->callback([&run] { run = [] { return runBake(a); }; });
 }
 

@@ -37,20 +37,21 @@ int runEnv(EnvArgs& a) {
   const std::string captions[2] = {
       name + " (" + layout + ", lat-long preview)",
       "level " + std::to_string(a.level) + ": " + std::to_string(6LL << (2 * a.level)) + " cells (cell means)"};
-  int scale = std::max(1, std::min(3, W / 256)), tw = 0, th = 0;
+  // One text size for both captions: the largest (up to W / 32 pixels) at which both fit the width.
+  int size = std::max(8, std::min(24, W / 32)), tw = 0, th = 0;
   for (const auto& c : captions) {
-    pprt::check(pprtDrawImageText(nullptr, 0, 0, 0, 0, scale, c.c_str(), 0, 0, 0, &tw, &th));
-    while (scale > 1 && tw > W - 8) {
-      --scale;
-      pprt::check(pprtDrawImageText(nullptr, 0, 0, 0, 0, scale, c.c_str(), 0, 0, 0, &tw, &th));
+    pprt::check(pprtDrawImageText(nullptr, 0, 0, 0, 0, size, c.c_str(), 0, 0, 0, &tw, &th));
+    while (size > 8 && tw > W - 8) {
+      --size;
+      pprt::check(pprtDrawImageText(nullptr, 0, 0, 0, 0, size, c.c_str(), 0, 0, 0, &tw, &th));
     }
   }
-  const int strip = th + 6 * scale + 4, ch = 2 * (H + strip);
+  const int strip = th + size / 2 + 4, ch = 2 * (H + strip);
   std::vector<uint8_t> canvas(3 * size_t(W) * ch, 255);
   for (int half = 0; half < 2; ++half) {
     const int top = half * (H + strip);
-    pprt::check(pprtDrawImageText(canvas.data(), W, ch, 4, top + (strip - th) / 2 + scale, scale, captions[half].c_str(),
-                                  0, 0, 0, nullptr, nullptr));
+    pprt::check(pprtDrawImageText(canvas.data(), W, ch, 4, top + (strip - th) / 2, size, captions[half].c_str(), 0, 0,
+                                  0, nullptr, nullptr));
     std::copy_n(&toned[3 * size_t(half) * W * H], 3 * size_t(W) * H, &canvas[3 * size_t(top + strip) * W]);
   }
   if (!a.exr.empty()) pprt::check(pprtWriteImageEXR(a.exr.c_str(), both.data(), W, 2 * H));

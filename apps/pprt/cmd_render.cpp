@@ -149,15 +149,16 @@ int runRender(RenderArgs& a) {
     canvas = std::move(toned);
   } else {
     const int gap = 6;
-    int scale = std::max(1, std::min(3, W / 180)), tw = 0, th = 0;
+    // One text size for every caption: the largest (up to W / 24 pixels) at which each fits its panel.
+    int size = std::max(8, std::min(24, W / 24)), tw = 0, th = 0;
     for (auto& p : panels) {
-      pprt::check(pprtDrawImageText(nullptr, 0, 0, 0, 0, scale, p.label.c_str(), 0, 0, 0, &tw, &th));
-      while (scale > 1 && tw > W - 8) {
-        --scale;
-        pprt::check(pprtDrawImageText(nullptr, 0, 0, 0, 0, scale, p.label.c_str(), 0, 0, 0, &tw, &th));
+      pprt::check(pprtDrawImageText(nullptr, 0, 0, 0, 0, size, p.label.c_str(), 0, 0, 0, &tw, &th));
+      while (size > 8 && tw > W - 8) {
+        --size;
+        pprt::check(pprtDrawImageText(nullptr, 0, 0, 0, 0, size, p.label.c_str(), 0, 0, 0, &tw, &th));
       }
     }
-    const int strip = th + 6 * scale + 4;
+    const int strip = th + size / 2 + 4;
     cw = n * W + (n - 1) * gap;
     ch = H + strip;
     canvas.assign(3 * size_t(cw) * ch, 255);
@@ -165,8 +166,8 @@ int runRender(RenderArgs& a) {
       const int x0 = i * (W + gap);
       for (int y = 0; y < H; ++y)
         std::copy_n(&toned[3 * (y * stride + size_t(i) * W)], 3 * size_t(W), &canvas[3 * (size_t(y) * cw + x0)]);
-      pprt::check(pprtDrawImageText(nullptr, 0, 0, 0, 0, scale, panels[i].label.c_str(), 0, 0, 0, &tw, &th));
-      pprt::check(pprtDrawImageText(canvas.data(), cw, ch, x0 + (W - tw) / 2, H + (strip - th) / 2 + scale, scale,
+      pprt::check(pprtDrawImageText(nullptr, 0, 0, 0, 0, size, panels[i].label.c_str(), 0, 0, 0, &tw, &th));
+      pprt::check(pprtDrawImageText(canvas.data(), cw, ch, x0 + (W - tw) / 2, H + (strip - th) / 2, size,
                                     panels[i].label.c_str(), 0, 0, 0, nullptr, nullptr));
     }
   }

@@ -140,8 +140,6 @@ PPRT_API PPRTError pprtReleaseBake(PPRTBake bake);
  *   progressive (0): compute every level 0..level and publish each;
  *   overlap (-1): trace level r+1 while the device runs IR of level r (progressive only);
  *     1 on, 0 off, -1 auto = on unless the OpenCL device is the CPU the rays are traced on;
- *   skip_horizon (1), skip_grey (1), skip_unoccluded (1), adaptive (1), reuse_rays (1):
- *     switch the skips off for measurement;
  *   threads (0): ray-tracing threads, 0 = the device's setting;
  *   resume (0): progressive with a checkpoint prefix: continue after the last completed level. */
 PPRT_API PPRTError pprtSetBakeInt(PPRTBake bake, const char* name, int64_t value);
@@ -186,6 +184,10 @@ PPRT_API PPRTError pprtRetainTransport(PPRTTransport transport);
 PPRT_API PPRTError pprtReleaseTransport(PPRTTransport transport);
 /* name: "vertices", "cells", "level", "channels", "bounces", "triangles". */
 PPRT_API PPRTError pprtGetTransportInt(PPRTTransport transport, const char* name, int64_t* value);
+/* The bake's JSON report stored with the transport (as pprtGetBakeReport; "" when the file has none,
+ * e.g. the per-level files of a progressive bake). levels[].cells, levels[].published_ms. Valid while
+ * the transport lives. */
+PPRT_API PPRTError pprtGetTransportReport(PPRTTransport transport, const char** json);
 /* Copies the transport to host memory: channels*vertices*cells floats. */
 PPRT_API PPRTError pprtReadTransport(PPRTTransport transport, float* values, size_t count);
 /* The device buffer holding the transport (layout as above), not retained. */
@@ -229,91 +231,6 @@ PPRT_API PPRTError pprtRelightCL(PPRTTransport transport, struct _cl_mem* light,
                                  struct _cl_mem* out, size_t outOffset, struct _cl_command_queue* queue);
 /* PLY of docs/design.md, ".pprt files": geometry, float red green blue (radiance), nx ny nz. Atomic write. */
 PPRT_API PPRTError pprtSaveRadiancePLY(PPRTTransport transport, const float* rgb, size_t count, const char* path);
-
-/* ---- render (images) ------------------------------------------------------------------- */
-/* Pictures of relit transports and of environments. Images are row 0 at the top, 3 values per
- * pixel: float linear RGB, or uint8_t sRGB after pprtToneMapImage. Sizes: 1..16384 a side, at most
- * 2^28 pixels. Calls without a device report errors on the NULL device's message. */
-
-/* The bake's JSON report stored with the transport (as pprtGetBakeReport; "" when the file has none,
- * e.g. the per-level files of a progressive bake). levels[].cells, levels[].published_ms. Valid while
- * the transport lives. */
-PPRT_API PPRTError pprtGetTransportReport(PPRTTransport transport, const char** json);
-
-/* A pinhole camera. up need not be perpendicular to the view direction. */
-typedef struct PPRTCamera {
-  double position[3];
-  double target[3];
-  double up[3];
-  double fovDegrees; /* vertical field of view, in (0, 180) */
-} PPRTCamera;
-
-/* Looks at the centre of the bounding box of the transport's mesh from azimuthDegrees (about +Y:
- * 0 = from +Z, 90 = from +X) and elevationDegrees (above the XZ plane), up = +Y. distance <= 0:
- * the closest distance at which the whole box fits the frame of aspect ratio width/height. */
-PPRT_API PPRTError pprtRenderDefaultCamera(PPRTTransport transport, double azimuthDegrees, double elevationDegrees,
-                                           double distance, double fovDegrees, double aspect, PPRTCamera* camera);
-
-/* Draws the transport's mesh with per-vertex radiance vertexRgb (3*vertices floats, count, e.g. from
- * pprtRelight), interpolated across triangles with the hit's barycentrics (primary visibility by
- * Embree); back faces are black. Rays that miss show background (committed; NULL: black). samples:
- * 1..8 per axis, samples^2 rays per pixel on a regular grid. rgb: 3*width*height floats (linear).
- * coverage: NULL or width*height floats, the fraction of a pixel's rays that hit the mesh.
- * Deterministic: the same inputs give bit-identical images on any thread count. */
-PPRT_API PPRTError pprtRenderImage(PPRTTransport transport, const float* vertexRgb, size_t count,
-                                   PPRTEnvironment background, const PPRTCamera* camera, int width, int height,
-                                   int samples, float* rgb, float* coverage);
-
-/* Lat-long preview of a committed environment, pixel (x, y) showing the direction OpenEXR's
- * LatLongMap::direction gives for the data window (0,0)-(width-1,height-1). level < 0: the map
- * itself; level 0..7: the mean radiance of the level-r cell containing each direction (what a
- * level-r transport sees of the map). rgb: 3*width*height floats. */
-PPRT_API PPRTError pprtRenderEnvironmentImage(PPRTEnvironment env, int level, int width, int height, float* rgb);
-
-/* The exposure (EV) mapping the 93rd percentile of the luminance of the pixels with coverage >= 0.5
- * (all pixels when coverage is NULL or none qualifies) to 0.55; 0 for a black image. */
-PPRT_API PPRTError pprtImageAutoExposure(const float* rgb, const float* coverage, int width, int height,
-                                         double* exposure);
-/* srgb[i] = sRGB(clamp(rgb[i] * 2^exposure, 0, 1)) * 255, rounded: 3*width*height bytes. */
-PPRT_API PPRTError pprtToneMapImage(const float* rgb, int width, int height, double exposure, uint8_t* srgb);
-/* Draws printable ASCII text (newlines allowed; a small bitmap font, each font pixel scale x scale)
- * in colour (r, g, b) with its top-left corner at (x, y), clipped to the image. srgb NULL: only
- * measures. textWidth, textHeight: NULL or the text's size in pixels. */
-PPRT_API PPRTError pprtDrawImageText(uint8_t* srgb, int width, int height, int x, int y, int scale, const char* text,
-                                     uint8_t r, uint8_t g, uint8_t b, int* textWidth, int* textHeight);
-/* 8-bit RGB PNG; linear float RGB OpenEXR. Both written atomically: a failed write leaves no file. */
-PPRT_API PPRTError pprtWriteImagePNG(const char* path, const uint8_t* srgb, int width, int height);
-PPRT_API PPRTError pprtWriteImageEXR(const char* path, const float* rgb, int width, int height);
-
-/* ---- reference (ground truth) ---------------------------------------------------------- */
-/* How pprtReferenceRadiance draws directions. Continuations are always cosine-weighted about the
- * shading normal. COSINE: nothing else (escaping rays see the environment). MIS: at every surface
- * point also one sample of the environment in proportion to its luminance, with a shadow ray, the
- * two combined by multiple importance sampling (power heuristic): the same expectation, much less
- * variance under light probes. AUTO: MIS for image maps, COSINE for constant ones (exact there). */
-typedef enum PPRTReferenceSampling {
-  PPRT_REFERENCE_SAMPLING_AUTO = 0,
-  PPRT_REFERENCE_SAMPLING_COSINE = 1,
-  PPRT_REFERENCE_SAMPLING_MIS = 2
-} PPRTReferenceSampling;
-
-/* Per-vertex exitant radiance of a scene under a committed environment by Monte Carlo path tracing
- * in double precision over the continuous sphere, independent of the bake (it shares only the scene,
- * the environment lookup and Embree): the radiance at each true hit point is computed recursively
- * (not interpolated from vertices) up to `bounces` reflections (0 = direct lighting only), surfaces
- * are one-sided and judged by the shading normal as in the bake, the environment is seen by point
- * (bilinear) lookup. `samples` (>= 2) paths per vertex, each from its own random stream of (seed,
- * vertex, sample): bit-identical results on any thread count. threads: 0 = the device's setting.
- * rgb: 3*vertices floats (count), the mean; stdError: NULL or 3*vertices floats, the standard error
- * of each mean (sample standard deviation / sqrt(samples)). Unreferenced vertices and vertices
- * without a normal get 0. Blocking; costs about vertices * samples * (1 + reflections) rays, twice
- * that with MIS. */
-PPRT_API PPRTError pprtReferenceRadiance(PPRTScene scene, PPRTEnvironment env, int bounces, int64_t samples,
-                                         uint64_t seed, PPRTReferenceSampling sampling, int threads, float* rgb,
-                                         float* stdError, size_t count);
-/* The radiance PLY of docs/design.md, ".pprt files" for a scene's geometry and normals (e.g. of pprtReferenceRadiance).
- * Atomic write. */
-PPRT_API PPRTError pprtSaveSceneRadiancePLY(PPRTScene scene, const float* rgb, size_t count, const char* path);
 
 #ifdef __cplusplus
 }

@@ -6,11 +6,10 @@
 #include <map>
 #include <sstream>
 
+#include "api/entry.h"
 #include "api/handles.h"
 #include "io/pprt_file.h"
 #include "pprt/pprt.h"
-#include "reference/reference.h"
-#include "render/render.h"
 #include "sphere/cells.h"
 
 using namespace pprt;
@@ -97,12 +96,20 @@ PPRTTransport wrapTransport(PPRTDevice device, std::shared_ptr<Transport> t) {
   return h;
 }
 
-const EnvironmentMap& committedMap(PPRTEnvironment env) {
+}  // namespace
+
+// lib/api/entry.h: shared with the entry points of the tools library.
+PPRTError pprt::api::recordCurrentException(PPRTDevice device) {
+  PPRT_TRY(device)
+  throw;  // the exception the caller is handling, through the same handlers as every entry point
+  PPRT_CATCH
+}
+
+const EnvironmentMap& pprt::api::committedMap(PPRTEnvironment env) {
   if (!env->committed || !env->map) fail(PPRT_ERROR_INVALID_OPERATION, "environment used before pprtCommitEnvironment");
   return *env->map;
 }
-
-}  // namespace
+using pprt::api::committedMap;
 
 PPRTSceneImpl::~PPRTSceneImpl() {
   if (device) releaseHandle(device);
@@ -384,16 +391,10 @@ PPRTError pprtSetBakeInt(PPRTBake bake, const char* name, int64_t value) {
     if (value < -1 || value > 1) fail(PPRT_ERROR_INVALID_ARGUMENT, "overlap must be -1 (auto), 0 or 1");
     o.overlap = int(value);
   }
-  else if (n == "skip_horizon") boolean(o.skipHorizon);
-  else if (n == "skip_grey") boolean(o.skipGrey);
-  else if (n == "skip_unoccluded") boolean(o.skipUnoccluded);
-  else if (n == "adaptive") boolean(o.adaptive);
-  else if (n == "reuse_rays") boolean(o.reuseRays);
   else if (n == "resume") boolean(o.resume);
   else
-    fail(PPRT_ERROR_INVALID_ARGUMENT, "unknown bake option '" + n +
-                                          "' (known: level, bounces, threads, progressive, overlap, skip_horizon, "
-                                          "skip_grey, skip_unoccluded, adaptive, reuse_rays, resume)");
+    fail(PPRT_ERROR_INVALID_ARGUMENT,
+         "unknown bake option '" + n + "' (known: level, bounces, threads, progressive, overlap, resume)");
   bake->committed = false;
   PPRT_CATCH
 }
@@ -540,6 +541,14 @@ PPRTError pprtGetTransportInt(PPRTTransport transport, const char* name, int64_t
   else
     fail(PPRT_ERROR_INVALID_ARGUMENT,
          "unknown transport value '" + n + "' (known: vertices, cells, level, channels, bounces, triangles)");
+  PPRT_CATCH
+}
+
+PPRTError pprtGetTransportReport(PPRTTransport transport, const char** json) {
+  PPRT_TRY(deviceOf(transport))
+  PPRT_CHECK_NULL(transport, "transport");
+  PPRT_CHECK_NULL(json, "json (out)");
+  *json = transport->transport->report.c_str();
   PPRT_CATCH
 }
 
@@ -777,188 +786,6 @@ PPRTError pprtSaveRadiancePLY(PPRTTransport transport, const float* rgb, size_t 
   for (size_t i = 0; i < count; ++i)
     if (!std::isfinite(rgb[i])) fail(PPRT_ERROR_INVALID_ARGUMENT, "radiance of vertex " + std::to_string(i / 3) + " is not finite");
   writeRadiancePly(path, t.positions, t.normals, t.triangles, std::vector<float>(rgb, rgb + count));
-  PPRT_CATCH
-}
-
-}  // extern "C"
-
-// ==== render (images) ======================================================================
-// Kept as its own block at the end of the file (images are a separate stage, lib/render).
-
-namespace {
-
-void checkImageArgs(const void* pixels, int width, int height, const char* what) {
-  PPRT_CHECK_NULL(pixels, what);
-  checkImageSize(width, height);
-}
-
-}  // namespace
-
-extern "C" {
-
-PPRTError pprtGetTransportReport(PPRTTransport transport, const char** json) {
-  PPRT_TRY(deviceOf(transport))
-  PPRT_CHECK_NULL(transport, "transport");
-  PPRT_CHECK_NULL(json, "json (out)");
-  *json = transport->transport->report.c_str();
-  PPRT_CATCH
-}
-
-PPRTError pprtRenderDefaultCamera(PPRTTransport transport, double azimuthDegrees, double elevationDegrees,
-                                  double distance, double fovDegrees, double aspect, PPRTCamera* camera) {
-  PPRT_TRY(deviceOf(transport))
-  PPRT_CHECK_NULL(transport, "transport");
-  PPRT_CHECK_NULL(camera, "camera (out)");
-  const Transport& t = *transport->transport;
-  Camera c = defaultCamera(t.positions, t.triangles, azimuthDegrees, elevationDegrees, distance, fovDegrees, aspect);
-  for (int k = 0; k < 3; ++k) {
-    camera->position[k] = c.position[k];
-    camera->target[k] = c.target[k];
-    camera->up[k] = c.up[k];
-  }
-  camera->fovDegrees = c.fovDegrees;
-  PPRT_CATCH
-}
-
-PPRTError pprtRenderImage(PPRTTransport transport, const float* vertexRgb, size_t count, PPRTEnvironment background,
-                          const PPRTCamera* camera, int width, int height, int samples, float* rgb, float* coverage) {
-  PPRT_TRY(deviceOf(transport))
-  PPRT_CHECK_NULL(transport, "transport");
-  PPRT_CHECK_NULL(vertexRgb, "vertexRgb");
-  PPRT_CHECK_NULL(camera, "camera");
-  checkImageArgs(rgb, width, height, "rgb (out)");
-  const Transport& t = *transport->transport;
-  if (count != size_t(3) * t.vertices)
-    fail(PPRT_ERROR_INVALID_ARGUMENT, "count is " + std::to_string(count) + ", expected 3 * vertices = " +
-                                          std::to_string(size_t(3) * t.vertices));
-  const EnvironmentMap* bg = nullptr;
-  if (background) {
-    if (background->device != transport->device)
-      fail(PPRT_ERROR_INVALID_ARGUMENT, "environment and transport belong to different devices");
-    bg = &committedMap(background);
-  }
-  Camera c;
-  c.position = Vec3(camera->position[0], camera->position[1], camera->position[2]);
-  c.target = Vec3(camera->target[0], camera->target[1], camera->target[2]);
-  c.up = Vec3(camera->up[0], camera->up[1], camera->up[2]);
-  c.fovDegrees = camera->fovDegrees;
-  // Render into scratch buffers so a failure leaves the caller's arrays untouched (API contract).
-  std::vector<float> img(size_t(3) * width * height), cov(coverage ? size_t(width) * height : 0);
-  renderTransport(t, vertexRgb, bg, c, width, height, samples, img.data(), coverage ? cov.data() : nullptr);
-  std::memcpy(rgb, img.data(), img.size() * sizeof(float));
-  if (coverage) std::memcpy(coverage, cov.data(), cov.size() * sizeof(float));
-  PPRT_CATCH
-}
-
-PPRTError pprtRenderEnvironmentImage(PPRTEnvironment env, int level, int width, int height, float* rgb) {
-  PPRT_TRY(deviceOf(env))
-  PPRT_CHECK_NULL(env, "environment");
-  checkImageArgs(rgb, width, height, "rgb (out)");
-  if (level > kMaxLevel) fail(PPRT_ERROR_INVALID_ARGUMENT, "level must be < 0 (the map) or in 0.." + std::to_string(kMaxLevel));
-  std::vector<float> img(size_t(3) * width * height);
-  renderEnvironmentPreview(committedMap(env), level, width, height, img.data());
-  std::memcpy(rgb, img.data(), img.size() * sizeof(float));
-  PPRT_CATCH
-}
-
-PPRTError pprtImageAutoExposure(const float* rgb, const float* coverage, int width, int height, double* exposure) {
-  PPRT_TRY(nullptr)
-  checkImageArgs(rgb, width, height, "rgb");
-  PPRT_CHECK_NULL(exposure, "exposure (out)");
-  *exposure = autoExposure(rgb, coverage, size_t(width) * height);
-  PPRT_CATCH
-}
-
-PPRTError pprtToneMapImage(const float* rgb, int width, int height, double exposure, uint8_t* srgb) {
-  PPRT_TRY(nullptr)
-  checkImageArgs(rgb, width, height, "rgb");
-  PPRT_CHECK_NULL(srgb, "srgb (out)");
-  toneMapSrgb(rgb, size_t(width) * height, exposure, srgb);
-  PPRT_CATCH
-}
-
-PPRTError pprtDrawImageText(uint8_t* srgb, int width, int height, int x, int y, int scale, const char* text,
-                            uint8_t r, uint8_t g, uint8_t b, int* textWidth, int* textHeight) {
-  PPRT_TRY(nullptr)
-  PPRT_CHECK_NULL(text, "text");
-  if (srgb) checkImageSize(width, height);
-  const uint8_t colour[3] = {r, g, b};
-  drawText(srgb, width, height, x, y, scale, text, colour, textWidth, textHeight);
-  PPRT_CATCH
-}
-
-PPRTError pprtWriteImagePNG(const char* path, const uint8_t* srgb, int width, int height) {
-  PPRT_TRY(nullptr)
-  PPRT_CHECK_NULL(path, "path");
-  checkImageArgs(srgb, width, height, "srgb");
-  writePng(path, srgb, width, height);
-  PPRT_CATCH
-}
-
-PPRTError pprtWriteImageEXR(const char* path, const float* rgb, int width, int height) {
-  PPRT_TRY(nullptr)
-  PPRT_CHECK_NULL(path, "path");
-  checkImageArgs(rgb, width, height, "rgb");
-  writeExr(path, rgb, width, height);
-  PPRT_CATCH
-}
-
-}  // extern "C"
-
-// ==== reference (ground truth) =============================================================
-// Its own block at the end of the file: the path-traced reference of lib/reference.
-
-extern "C" {
-
-PPRTError pprtReferenceRadiance(PPRTScene scene, PPRTEnvironment env, int bounces, int64_t samples, uint64_t seed,
-                                PPRTReferenceSampling sampling, int threads, float* rgb, float* stdError, size_t count) {
-  PPRT_TRY(deviceOf(scene))
-  PPRT_CHECK_NULL(scene, "scene");
-  PPRT_CHECK_NULL(env, "environment");
-  PPRT_CHECK_NULL(rgb, "rgb (out)");
-  if (env->device != scene->device) fail(PPRT_ERROR_INVALID_ARGUMENT, "environment and scene belong to different devices");
-  const SceneData& s = *scene->scene;
-  if (count != size_t(3) * s.vertexCount())
-    fail(PPRT_ERROR_INVALID_ARGUMENT, "count is " + std::to_string(count) + ", expected 3 * vertices = " +
-                                          std::to_string(size_t(3) * s.vertexCount()));
-  if (bounces < 0 || bounces > 1000) fail(PPRT_ERROR_INVALID_ARGUMENT, "bounces must be in 0..1000");
-  if (samples < 2) fail(PPRT_ERROR_INVALID_ARGUMENT, "samples must be at least 2");
-  if (threads < 0 || threads > 1024) fail(PPRT_ERROR_INVALID_ARGUMENT, "threads must be in 0..1024");
-  if (sampling != PPRT_REFERENCE_SAMPLING_AUTO && sampling != PPRT_REFERENCE_SAMPLING_COSINE &&
-      sampling != PPRT_REFERENCE_SAMPLING_MIS)
-    fail(PPRT_ERROR_INVALID_ARGUMENT, "unknown sampling " + std::to_string(int(sampling)) + " (AUTO, COSINE or MIS)");
-  const EnvironmentMap& map = committedMap(env);
-  ReferenceOptions o;
-  o.sampling = sampling == PPRT_REFERENCE_SAMPLING_COSINE ? ReferenceSampling::Cosine
-               : sampling == PPRT_REFERENCE_SAMPLING_MIS  ? ReferenceSampling::Mis
-                                                          : ReferenceSampling::Auto;
-  o.bounces = bounces;
-  o.samples = samples;
-  o.seed = seed;
-  o.threads = threads > 0 ? threads : scene->device->device->threads();
-  ReferenceResult r = computeReference(scene->device->device->embree(), s, map, o);
-  std::string embreeError = scene->device->device->takeEmbreeError();
-  if (!embreeError.empty()) fail(PPRT_ERROR_EMBREE, embreeError);
-  std::vector<float> mean = r.rgb(0, bounces);
-  std::memcpy(rgb, mean.data(), mean.size() * sizeof(float));
-  if (stdError) {
-    std::vector<float> se = r.rgbError(0, bounces);
-    std::memcpy(stdError, se.data(), se.size() * sizeof(float));
-  }
-  PPRT_CATCH
-}
-
-PPRTError pprtSaveSceneRadiancePLY(PPRTScene scene, const float* rgb, size_t count, const char* path) {
-  PPRT_TRY(deviceOf(scene))
-  PPRT_CHECK_NULL(scene, "scene");
-  PPRT_CHECK_NULL(rgb, "rgb");
-  PPRT_CHECK_NULL(path, "path");
-  const SceneData& s = *scene->scene;
-  if (count != size_t(3) * s.vertexCount())
-    fail(PPRT_ERROR_INVALID_ARGUMENT, "count is " + std::to_string(count) + ", expected " + std::to_string(size_t(3) * s.vertexCount()));
-  for (size_t i = 0; i < count; ++i)
-    if (!std::isfinite(rgb[i])) fail(PPRT_ERROR_INVALID_ARGUMENT, "radiance of vertex " + std::to_string(i / 3) + " is not finite");
-  writeRadiancePly(path, s.positions, s.normals, s.triangles, std::vector<float>(rgb, rgb + count));
   PPRT_CATCH
 }
 

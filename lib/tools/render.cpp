@@ -1,13 +1,9 @@
-#include "render/render.h"
+#include "tools/render.h"
 
 #include <embree3/rtcore.h>
 
 #include <ImathBox.h>
-#include <ImfChannelList.h>
 #include <ImfEnvmap.h>
-#include <ImfFrameBuffer.h>
-#include <ImfHeader.h>
-#include <ImfOutputFile.h>
 
 #include <algorithm>
 #include <atomic>
@@ -16,22 +12,12 @@
 #include <limits>
 #include <thread>
 
-#include "io/pprt_file.h"
+#include "api/entry.h"
 #include "sphere/cells.h"
-
-#include <stb/stb_image_write.h>  // implementation in libstb (never define STB_IMAGE_WRITE_IMPLEMENTATION)
-#pragma GCC diagnostic push
-#pragma GCC diagnostic ignored "-Wunused-function"  // the header-only font defines helpers we do not call
-#include <stb/stb_easy_font.h>
-#pragma GCC diagnostic pop
+#include "tools/image.h"
+#include "tools/pprt_tools.h"
 
 namespace pprt {
-
-void checkImageSize(int width, int height) {
-  if (width < 1 || height < 1 || width > 16384 || height > 16384 || int64_t(width) * height > (int64_t(1) << 28))
-    fail(PPRT_ERROR_INVALID_ARGUMENT, "image size " + std::to_string(width) + " x " + std::to_string(height) +
-                                          " is out of range (1..16384 a side, at most 2^28 pixels)");
-}
 
 namespace {
 
@@ -268,101 +254,70 @@ void renderEnvironmentPreview(const EnvironmentMap& env, int level, int width, i
     }
 }
 
-// 0.8 washed out white (albedo 0.8) meshes under diffuse probes; 0.55 keeps their shading visible.
-constexpr double kAutoExposureTarget = 0.55;
-
-double autoExposure(const float* rgb, const float* coverage, size_t pixels) {
-  std::vector<float> lum;
-  for (int pass = 0; pass < 2 && lum.empty(); ++pass)
-    for (size_t i = 0; i < pixels; ++i) {
-      if (pass == 0 && (!coverage || !(coverage[i] >= 0.5f))) continue;
-      const float* p = &rgb[3 * i];
-      const float y = 0.2126f * p[0] + 0.7152f * p[1] + 0.0722f * p[2];
-      if (std::isfinite(y)) lum.push_back(y);
-    }
-  if (lum.empty()) return 0;
-  // The 93rd percentile, not the maximum: a few bright texels (a sun) must not darken the picture.
-  const size_t k = size_t(0.93 * double(lum.size() - 1));
-  std::nth_element(lum.begin(), lum.begin() + k, lum.end());
-  const double p = lum[k];
-  return p > 0 ? std::log2(kAutoExposureTarget / p) : 0.0;
-}
-
-uint8_t linearToSrgb8(double v) {
-  if (!(v > 0)) return 0;  // also NaN
-  if (v >= 1) return 255;
-  const double s = v <= 0.0031308 ? 12.92 * v : 1.055 * std::pow(v, 1.0 / 2.4) - 0.055;
-  return uint8_t(std::lround(255.0 * s));
-}
-
-void toneMapSrgb(const float* rgb, size_t pixels, double ev, uint8_t* out) {
-  if (!std::isfinite(ev)) fail(PPRT_ERROR_INVALID_ARGUMENT, "exposure must be finite");
-  const double m = std::exp2(ev);
-  for (size_t i = 0; i < 3 * pixels; ++i) out[i] = linearToSrgb8(double(rgb[i]) * m);
-}
-
-void drawText(uint8_t* image, int width, int height, int x, int y, int scale, const std::string& text,
-              const uint8_t color[3], int* textWidth, int* textHeight) {
-  if (scale < 1 || scale > 64) fail(PPRT_ERROR_INVALID_ARGUMENT, "text scale must be in 1..64");
-  for (unsigned char ch : text)
-    if (ch != '\n' && (ch < 32 || ch > 126)) fail(PPRT_ERROR_INVALID_ARGUMENT, "text must be printable ASCII");
-  std::vector<char> buf(text.begin(), text.end());
-  buf.push_back('\0');
-  if (textWidth) *textWidth = stb_easy_font_width(buf.data()) * scale;
-  if (textHeight) *textHeight = stb_easy_font_height(buf.data()) * scale;
-  if (!image) return;
-  // Quads of 4 vertices, 16 bytes each (x, y, z floats, RGBA bytes); ~270 bytes a character on average.
-  std::vector<char> quads(1024 + 1024 * text.size());
-  const int n = stb_easy_font_print(0, 0, buf.data(), nullptr, quads.data(), int(quads.size()));
-  for (int q = 0; q < n; ++q) {
-    float xs[4], ys[4];
-    for (int v = 0; v < 4; ++v) {
-      std::memcpy(&xs[v], &quads[size_t(16) * (4 * q + v)], sizeof(float));
-      std::memcpy(&ys[v], &quads[size_t(16) * (4 * q + v) + 4], sizeof(float));
-    }
-    const int x0 = x + int(std::lround(*std::min_element(xs, xs + 4) * scale));
-    const int x1 = x + int(std::lround(*std::max_element(xs, xs + 4) * scale));
-    const int y0 = y + int(std::lround(*std::min_element(ys, ys + 4) * scale));
-    const int y1 = y + int(std::lround(*std::max_element(ys, ys + 4) * scale));
-    for (int py = std::max(y0, 0); py < std::min(y1, height); ++py)
-      for (int px = std::max(x0, 0); px < std::min(x1, width); ++px) {
-        uint8_t* o = &image[3 * (size_t(py) * width + px)];
-        o[0] = color[0];
-        o[1] = color[1];
-        o[2] = color[2];
-      }
-  }
-}
-
-void writePng(const std::string& path, const uint8_t* rgb, int width, int height) {
-  checkImageSize(width, height);
-  writeAtomically(path, [&](const std::string& tmp) {
-    if (!stbi_write_png(tmp.c_str(), width, height, 3, rgb, 3 * width))
-      fail(PPRT_ERROR_IO, path + ": cannot write PNG (stb_image_write failed; is the folder writable?)");
-  });
-}
-
-void writeExr(const std::string& path, const float* rgb, int width, int height) {
-  checkImageSize(width, height);
-  writeAtomically(path, [&](const std::string& tmp) {
-    try {
-      Imf::Header header(width, height);
-      header.compression() = Imf::ZIP_COMPRESSION;
-      const char* names[3] = {"R", "G", "B"};
-      Imf::FrameBuffer fb;
-      for (int c = 0; c < 3; ++c) {
-        header.channels().insert(names[c], Imf::Channel(Imf::FLOAT));
-        fb.insert(names[c], Imf::Slice(Imf::FLOAT, (char*)(rgb + c), 3 * sizeof(float), size_t(3) * width * sizeof(float)));
-      }
-      Imf::OutputFile file(tmp.c_str(), header);
-      file.setFrameBuffer(fb);
-      file.writePixels(height);
-    } catch (const Error&) {
-      throw;
-    } catch (const std::exception& e) {
-      fail(PPRT_ERROR_IO, path + ": cannot write EXR: " + e.what());
-    }
-  });
-}
-
 }  // namespace pprt
+
+using namespace pprt;
+using pprt::api::committedMap;
+using pprt::api::guard;
+using pprt::api::requireNonNull;
+
+extern "C" {
+
+PPRTError pprtRenderDefaultCamera(PPRTTransport transport, double azimuthDegrees, double elevationDegrees,
+                                  double distance, double fovDegrees, double aspect, PPRTCamera* camera) {
+  return guard(transport ? transport->device : nullptr, [&] {
+    requireNonNull(transport, "transport");
+    requireNonNull(camera, "camera (out)");
+    const Transport& t = *transport->transport;
+    Camera c = defaultCamera(t.positions, t.triangles, azimuthDegrees, elevationDegrees, distance, fovDegrees, aspect);
+    for (int k = 0; k < 3; ++k) {
+      camera->position[k] = c.position[k];
+      camera->target[k] = c.target[k];
+      camera->up[k] = c.up[k];
+    }
+    camera->fovDegrees = c.fovDegrees;
+  });
+}
+
+PPRTError pprtRenderImage(PPRTTransport transport, const float* vertexRgb, size_t count, PPRTEnvironment background,
+                          const PPRTCamera* camera, int width, int height, int samples, float* rgb, float* coverage) {
+  return guard(transport ? transport->device : nullptr, [&] {
+    requireNonNull(transport, "transport");
+    requireNonNull(vertexRgb, "vertexRgb");
+    requireNonNull(camera, "camera");
+    checkImageBuffer(rgb, width, height, "rgb (out)");
+    const Transport& t = *transport->transport;
+    if (count != size_t(3) * t.vertices)
+      fail(PPRT_ERROR_INVALID_ARGUMENT, "count is " + std::to_string(count) + ", expected 3 * vertices = " +
+                                            std::to_string(size_t(3) * t.vertices));
+    const EnvironmentMap* bg = nullptr;
+    if (background) {
+      if (background->device != transport->device)
+        fail(PPRT_ERROR_INVALID_ARGUMENT, "environment and transport belong to different devices");
+      bg = &committedMap(background);
+    }
+    Camera c;
+    c.position = Vec3(camera->position[0], camera->position[1], camera->position[2]);
+    c.target = Vec3(camera->target[0], camera->target[1], camera->target[2]);
+    c.up = Vec3(camera->up[0], camera->up[1], camera->up[2]);
+    c.fovDegrees = camera->fovDegrees;
+    // Render into scratch buffers so a failure leaves the caller's arrays untouched (API contract).
+    std::vector<float> img(size_t(3) * width * height), cov(coverage ? size_t(width) * height : 0);
+    renderTransport(t, vertexRgb, bg, c, width, height, samples, img.data(), coverage ? cov.data() : nullptr);
+    std::memcpy(rgb, img.data(), img.size() * sizeof(float));
+    if (coverage) std::memcpy(coverage, cov.data(), cov.size() * sizeof(float));
+  });
+}
+
+PPRTError pprtRenderEnvironmentImage(PPRTEnvironment env, int level, int width, int height, float* rgb) {
+  return guard(env ? env->device : nullptr, [&] {
+    requireNonNull(env, "environment");
+    checkImageBuffer(rgb, width, height, "rgb (out)");
+    if (level > kMaxLevel) fail(PPRT_ERROR_INVALID_ARGUMENT, "level must be < 0 (the map) or in 0.." + std::to_string(kMaxLevel));
+    std::vector<float> img(size_t(3) * width * height);
+    renderEnvironmentPreview(committedMap(env), level, width, height, img.data());
+    std::memcpy(rgb, img.data(), img.size() * sizeof(float));
+  });
+}
+
+}  // extern "C"

@@ -1,15 +1,19 @@
-#include "reference/reference.h"
+#include "tools/reference.h"
 
 #include <algorithm>
 #include <atomic>
 #include <chrono>
 #include <cmath>
+#include <cstring>
 #include <limits>
 #include <memory>
 #include <thread>
 
+#include "api/entry.h"
 #include "core/sysinfo.h"
+#include "io/pprt_file.h"
 #include "sphere/cells.h"
+#include "tools/pprt_tools.h"
 
 namespace pprt {
 
@@ -504,3 +508,64 @@ ErrorStats referenceDifference(const ReferenceResult& ref, int lighting, int cap
 }
 
 }  // namespace pprt
+
+using namespace pprt;
+using pprt::api::committedMap;
+using pprt::api::guard;
+using pprt::api::requireNonNull;
+
+extern "C" {
+
+PPRTError pprtReferenceRadiance(PPRTScene scene, PPRTEnvironment env, int bounces, int64_t samples, uint64_t seed,
+                                PPRTReferenceSampling sampling, int threads, float* rgb, float* stdError, size_t count) {
+  return guard(scene ? scene->device : nullptr, [&] {
+    requireNonNull(scene, "scene");
+    requireNonNull(env, "environment");
+    requireNonNull(rgb, "rgb (out)");
+    if (env->device != scene->device) fail(PPRT_ERROR_INVALID_ARGUMENT, "environment and scene belong to different devices");
+    const SceneData& s = *scene->scene;
+    if (count != size_t(3) * s.vertexCount())
+      fail(PPRT_ERROR_INVALID_ARGUMENT, "count is " + std::to_string(count) + ", expected 3 * vertices = " +
+                                            std::to_string(size_t(3) * s.vertexCount()));
+    if (bounces < 0 || bounces > 1000) fail(PPRT_ERROR_INVALID_ARGUMENT, "bounces must be in 0..1000");
+    if (samples < 2) fail(PPRT_ERROR_INVALID_ARGUMENT, "samples must be at least 2");
+    if (threads < 0 || threads > 1024) fail(PPRT_ERROR_INVALID_ARGUMENT, "threads must be in 0..1024");
+    if (sampling != PPRT_REFERENCE_SAMPLING_AUTO && sampling != PPRT_REFERENCE_SAMPLING_COSINE &&
+        sampling != PPRT_REFERENCE_SAMPLING_MIS)
+      fail(PPRT_ERROR_INVALID_ARGUMENT, "unknown sampling " + std::to_string(int(sampling)) + " (AUTO, COSINE or MIS)");
+    const EnvironmentMap& map = committedMap(env);
+    ReferenceOptions o;
+    o.sampling = sampling == PPRT_REFERENCE_SAMPLING_COSINE ? ReferenceSampling::Cosine
+                 : sampling == PPRT_REFERENCE_SAMPLING_MIS  ? ReferenceSampling::Mis
+                                                            : ReferenceSampling::Auto;
+    o.bounces = bounces;
+    o.samples = samples;
+    o.seed = seed;
+    o.threads = threads > 0 ? threads : scene->device->device->threads();
+    ReferenceResult r = computeReference(scene->device->device->embree(), s, map, o);
+    std::string embreeError = scene->device->device->takeEmbreeError();
+    if (!embreeError.empty()) fail(PPRT_ERROR_EMBREE, embreeError);
+    std::vector<float> mean = r.rgb(0, bounces);
+    std::memcpy(rgb, mean.data(), mean.size() * sizeof(float));
+    if (stdError) {
+      std::vector<float> se = r.rgbError(0, bounces);
+      std::memcpy(stdError, se.data(), se.size() * sizeof(float));
+    }
+  });
+}
+
+PPRTError pprtSaveSceneRadiancePLY(PPRTScene scene, const float* rgb, size_t count, const char* path) {
+  return guard(scene ? scene->device : nullptr, [&] {
+    requireNonNull(scene, "scene");
+    requireNonNull(rgb, "rgb");
+    requireNonNull(path, "path");
+    const SceneData& s = *scene->scene;
+    if (count != size_t(3) * s.vertexCount())
+      fail(PPRT_ERROR_INVALID_ARGUMENT, "count is " + std::to_string(count) + ", expected " + std::to_string(size_t(3) * s.vertexCount()));
+    for (size_t i = 0; i < count; ++i)
+      if (!std::isfinite(rgb[i])) fail(PPRT_ERROR_INVALID_ARGUMENT, "radiance of vertex " + std::to_string(i / 3) + " is not finite");
+    writeRadiancePly(path, s.positions, s.normals, s.triangles, std::vector<float>(rgb, rgb + count));
+  });
+}
+
+}  // extern "C"

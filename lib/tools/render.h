@@ -1,8 +1,7 @@
 // Pictures (docs/design.md): the relit mesh seen from a pinhole camera (primary visibility by
 // Embree, per-vertex radiance interpolated with the hit's barycentrics, the environment as the
-// background), lat-long previews of an environment and of its projection onto level-r cells, and the
-// image helpers the CLI needs: auto-exposure, sRGB tone mapping, bitmap-font labels, PNG and EXR.
-// Images are 3 floats (linear RGB) or 3 bytes (sRGB) per pixel, row 0 at the top.
+// background) and lat-long previews of an environment and of its projection onto level-r cells.
+// Images are 3 floats (linear RGB) per pixel, row 0 at the top (tools/image.h turns them into files).
 #pragma once
 #include <cstdint>
 #include <string>
@@ -39,24 +38,5 @@ Vec3 latLongPixelDirection(int width, int height, double x, double y);
 // Lat-long preview: level < 0 samples the map (lookupEnvironment); level >= 0 shows the mean radiance
 // of the level-r cell containing each pixel's direction (projectEnvironment + directionToCell).
 void renderEnvironmentPreview(const EnvironmentMap& env, int level, int width, int height, float* rgb);
-
-// EV mapping the 93rd percentile of luminance (Rec. 709) of pixels with coverage >= 0.5 (all pixels
-// when coverage is null or none qualifies) to 0.55. 0 when that luminance is 0.
-double autoExposure(const float* rgb, const float* coverage, size_t pixels);
-// 8-bit sRGB of clamp(rgb * 2^ev, 0, 1), rounded to nearest.
-void toneMapSrgb(const float* rgb, size_t pixels, double ev, uint8_t* out);
-uint8_t linearToSrgb8(double v);
-// Draws ASCII text with stb_easy_font, (x, y) the top-left corner, each font pixel scale x scale,
-// clipped to the image. image null: only measures. Returns the text's size in pixels.
-void drawText(uint8_t* image, int width, int height, int x, int y, int scale, const std::string& text,
-              const uint8_t color[3], int* textWidth, int* textHeight);
-
-// Atomic writes (temporary name in the same folder, then rename). PNG: 8-bit RGB via
-// stb_image_write. EXR: linear float R, G, B (ZIP compression) via OpenEXR.
-void writePng(const std::string& path, const uint8_t* rgb, int width, int height);
-void writeExr(const std::string& path, const float* rgb, int width, int height);
-
-// Image sizes accepted everywhere: 1..16384 a side, at most 2^28 pixels.
-void checkImageSize(int width, int height);
 
 }  // namespace pprt
