@@ -53,9 +53,12 @@ target_link_libraries(pprt_core INTERFACE pprt_engine)
 # bake's measurement switches, for the CLI, pprt-cluster, the benchmarks and the tests. Static and not
 # installed: none of it is libpprt's ABI. It links the engine statically because the renderer and the
 # reference tracer read the scene and environment internals.
-pkg_check_modules(FREETYPE REQUIRED IMPORTED_TARGET freetype2)
-pprt_module(pprt_tools DIRS tools
-  LINKS pprt_engine OpenEXR::OpenEXR PkgConfig::STB PkgConfig::FREETYPE)
+# Only what uses them builds them: the Python wheel (no apps, no tests) needs no FreeType.
+if(PPRT_BUILD_APPS OR PPRT_BUILD_TESTS)
+  pkg_check_modules(FREETYPE REQUIRED IMPORTED_TARGET freetype2)
+  pprt_module(pprt_tools DIRS tools
+    LINKS pprt_engine OpenEXR::OpenEXR PkgConfig::STB PkgConfig::FREETYPE)
+endif()
 
 # The public shared library: only pprt* symbols are exported (linker version script); the tools'
 # pprt* functions live in pprt_tools, not in this library.

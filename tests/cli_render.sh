@@ -89,7 +89,15 @@ grep -q 'T.L5.pprt' "$work/err"
 if "$pprt" render "$work/T.pprt" --env "$env" -o "$work/no/such/dir/x.png" -q 2> /dev/null; then
   echo "render into a missing folder succeeded"; exit 1
 fi
-for f in bad.png bad.exr bad-env.png bad-levels.png; do
+# Captions need their font (FreeType, DejaVu Sans): without it the command fails naming the file.
+for cmd in "env $env" "render $work/T.pprt --levels 0,1 --env $env"; do
+  # shellcheck disable=SC2086  # cmd is split into its words on purpose
+  if PPRT_FONT="$work/no-font.ttf" "$pprt" $cmd -o "$work/bad-font.png" -q 2> "$work/err"; then
+    echo "pprt $cmd without its caption font succeeded"; exit 1
+  fi
+  grep -q 'no-font.ttf' "$work/err"
+done
+for f in bad.png bad.exr bad-env.png bad-levels.png bad-font.png; do
   if [ -e "$work/$f" ]; then echo "a failed command left $f"; exit 1; fi
 done
 if ls "$work" | grep -q '\.tmp\.'; then echo "temporary files left behind"; ls "$work"; exit 1; fi

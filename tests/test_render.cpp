@@ -12,6 +12,7 @@
 #include <ImfStandardAttributes.h>
 
 #include <cmath>
+#include <cstdlib>
 #include <cstring>
 #include <filesystem>
 #include <string>
@@ -287,23 +288,45 @@ TEST_CASE("auto-exposure, text and argument errors", "[render][api]") {
   REQUIRE(pprtImageAutoExposure(rgb.data(), cov.data(), 10, 10, &ev) == PPRT_ERROR_NONE);
   CHECK(ev == Approx(std::log2(0.55 / 46.0)));  // index floor(0.93 * 49) = 45 -> value 46
 
-  // Text: measured size matches what is drawn, clipped to the image.
+  // Text (FreeType, DejaVu Sans): the measured box holds what is drawn, clipped to the image.
   int tw = 0, th = 0;
-  REQUIRE(pprtDrawImageText(nullptr, 0, 0, 0, 0, 2, "24 directions, 0.35 s", 0, 0, 0, &tw, &th) == PPRT_ERROR_NONE);
+  REQUIRE(pprtDrawImageText(nullptr, 0, 0, 0, 0, 16, "24 directions, 0.35 s", 0, 0, 0, &tw, &th) == PPRT_ERROR_NONE);
   CHECK(tw > 100);
-  CHECK(th > 10);
+  CHECK(tw < 200);
+  CHECK(th >= 16);
+  int tw2 = 0, th2 = 0;
+  REQUIRE(pprtDrawImageText(nullptr, 0, 0, 0, 0, 16, "two\nlines", 0, 0, 0, &tw2, &th2) == PPRT_ERROR_NONE);
+  CHECK(th2 > th + 10);
   std::vector<uint8_t> img(3 * 200 * 40, 255);
-  REQUIRE(pprtDrawImageText(img.data(), 200, 40, 4, 4, 2, "24 directions, 0.35 s", 0, 0, 0, nullptr, nullptr) ==
+  REQUIRE(pprtDrawImageText(img.data(), 200, 40, 4, 4, 16, "24 directions, 0.35 s", 0, 0, 0, nullptr, nullptr) ==
           PPRT_ERROR_NONE);
-  int dark = 0, maxX = 0, maxY = 0;
+  int dark = 0, minX = 200, minY = 40, maxX = 0, maxY = 0;
   for (int y = 0; y < 40; ++y)
     for (int x = 0; x < 200; ++x)
-      if (img[3 * (size_t(y) * 200 + x)] == 0) ++dark, maxX = std::max(maxX, x), maxY = std::max(maxY, y);
+      if (img[3 * (size_t(y) * 200 + x)] < 128)
+        ++dark, minX = std::min(minX, x), minY = std::min(minY, y), maxX = std::max(maxX, x), maxY = std::max(maxY, y);
   CHECK(dark > 100);
+  CHECK(minX >= 4);
+  CHECK(minY >= 4);
   CHECK(maxX < 4 + tw);
   CHECK(maxY < 4 + th);
-  CHECK(pprtDrawImageText(img.data(), 200, 40, 150, 30, 3, "clipped", 0, 0, 0, nullptr, nullptr) == PPRT_ERROR_NONE);
-  CHECK(pprtDrawImageText(img.data(), 200, 40, 0, 0, 2, "tab\there", 0, 0, 0, nullptr, nullptr) == PPRT_ERROR_INVALID_ARGUMENT);
+  CHECK(pprtDrawImageText(img.data(), 200, 40, 150, 30, 24, "clipped", 0, 0, 0, nullptr, nullptr) == PPRT_ERROR_NONE);
+  CHECK(pprtDrawImageText(img.data(), 200, 40, 0, 0, 16, "tab\there", 0, 0, 0, nullptr, nullptr) ==
+        PPRT_ERROR_INVALID_ARGUMENT);
+  CHECK(pprtDrawImageText(img.data(), 200, 40, 0, 0, 16, "bad \xff byte", 0, 0, 0, nullptr, nullptr) ==
+        PPRT_ERROR_INVALID_ARGUMENT);
+  CHECK(std::string(pprtGetLastErrorMessage(nullptr)).find("UTF-8") != std::string::npos);
+  CHECK(pprtDrawImageText(img.data(), 200, 40, 0, 0, 2, "tiny", 0, 0, 0, nullptr, nullptr) == PPRT_ERROR_INVALID_ARGUMENT);
+  {
+    // A missing font is an I/O error naming the file, not a caption silently left out.
+    const std::string font = pprt_test::tempDir() + "/no-such-font.ttf";
+    setenv("PPRT_FONT", font.c_str(), 1);
+    const PPRTError e = pprtDrawImageText(nullptr, 0, 0, 0, 0, 16, "x", 0, 0, 0, &tw, &th);
+    const std::string message = pprtGetLastErrorMessage(nullptr);
+    unsetenv("PPRT_FONT");
+    CHECK(e == PPRT_ERROR_IO);
+    CHECK(message.find(font) != std::string::npos);
+  }
 
   // Bad sizes, NULLs, a missing folder: errors with messages, no files.
   std::vector<uint8_t> px(3 * 4 * 4, 7);

@@ -99,10 +99,12 @@ def test_exception_in_callback_cancels_and_propagates(small_scene):
 
 
 def test_bake_options(small_scene):
-    t = pprt.bake(small_scene, level=1, bounces=0, threshold=0.5, adaptive=False, skip_grey=False, threads=1)
-    assert t.bounces == 0 and t.channels == 3
-    assert t.report["options"]["adaptive"] is False
+    t = pprt.bake(small_scene, level=1, bounces=0, threshold=0.5, threads=1)
+    assert t.bounces == 0
     assert t.report["threads"] == 1
+    # The measurement switches are the C tools' (pprt_tools.h), not bake options.
+    with pytest.raises(TypeError, match="skip_grey"):
+        pprt.bake(small_scene, level=0, skip_grey=False)
 
 
 def test_gil_is_released_during_a_bake(device):

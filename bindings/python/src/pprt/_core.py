@@ -891,11 +891,6 @@ _INT_OPTIONS = {
     "bounces",
     "progressive",
     "overlap",
-    "skip_horizon",
-    "skip_grey",
-    "skip_unoccluded",
-    "adaptive",
-    "reuse_rays",
     "threads",
 }
 _FLOAT_OPTIONS = {"threshold", "max_memory"}
@@ -1081,8 +1076,7 @@ def bake(
             ``"ir"``; may run on a library thread. Return False to cancel. A callable that takes a
             fifth argument also gets the live counters, a :class:`BakeProgress` (rays traced,
             bounce, bounce cap).
-        **options: the library's other bake options: ``overlap``, ``skip_horizon``, ``skip_grey``,
-            ``skip_unoccluded``, ``adaptive``, ``reuse_rays``, ``threads`` (ints/bools),
+        **options: the library's other bake options: ``overlap``, ``threads`` (ints),
             ``max_memory`` (bytes) and ``back_faces``: which side of a hit surface reflects,
             ``"shading"`` (default: the shading normal's, as Mitsuba and pbrt) or ``"winding"`` (the
             triangle's winding: energy-conserving on closed, consistently wound meshes).
