@@ -34,6 +34,14 @@ head -c 200 radiance.ply | grep -q "property float red" || fail "radiance PLY la
 head -c 400 radiance.ply | grep -q "property float nx" || fail "radiance PLY lacks nx"
 head -c 200 radiance.ply | grep -q "element vertex $vertices\$" || fail "radiance PLY vertex count (want $vertices)"
 python3 -c "import json,sys; r=json.load(open('report.json')); assert r['levels'][0]['cells']==96" || fail "JSON report"
+python3 -c "import json; o=json.load(open('report.json'))['options']; assert o['skip_grey'] and o['adaptive']" ||
+  fail "the skips are not on by default"
+
+# The measurement flags (pprt_tools.h's switches) reach the bake.
+"$pprt" bake "$mesh" --level 0 --bounces 2 -o M.pprt --no-skip-grey --no-adaptive --report measure.json -q
+python3 -c "
+import json; r = json.load(open('measure.json')); o = r['options']
+assert not o['skip_grey'] and not o['adaptive'] and o['skip_horizon'], o" || fail "--no-skip-grey/--no-adaptive ignored"
 
 # relight from the saved transport gives a PLY too.
 "$pprt" relight T.pprt --env constant:1,1,1 -o white.ply -q
