@@ -8,7 +8,8 @@
 #      2 cores are oversubscribed);
 #   4. the paper's cluster (12 nodes, Gigabit Ethernet) predicted by the calibrated model for the
 #      bunny, levels 0-4, beside the paper's Table 2.
-# Writes docs/cluster_bench.md, docs/cluster_*.csv and the Figure-7-like timelines docs/cluster_timeline_v{1,2}.png.
+# Writes docs/cluster_bench.md, docs/cluster_*.csv and the Figure-7-like timelines docs/cluster_timeline_v{1,2}.png
+# (drawn by bench/plot_timeline.py from the timeline CSVs).
 #   bench/cluster_bench.sh [BUILD_DIR] [DATA_DIR]   (QUICK=1: smaller levels, for a smoke run)
 set -euo pipefail
 here=$(cd "$(dirname "$0")" && pwd)
@@ -74,8 +75,9 @@ done
 "$cluster" predict paper_v2.report.json --nodes 12 --link-mbs 117 --threads-per-node 4 --levels 0 "$RPAPER"
 
 mkdir -p "$out"
-cp m_bunny_plane_v1.timeline.png "$out/cluster_timeline_v1.png"
-cp m_bunny_plane_v2.timeline.png "$out/cluster_timeline_v2.png"
+for m in v1 v2; do
+  "$here/plot_timeline.py" "m_bunny_plane_$m.timeline" -o "$out/cluster_timeline_$m.png" > /dev/null
+done
 cp m_bunny_plane_v1.timeline.csv "$out/cluster_timeline_v1.csv"
 cp m_bunny_plane_v2.timeline.csv "$out/cluster_timeline_v2.csv"
 python3 "$here/cluster_report.py" "$work" "$out" "$R" "$RP" "$RPAPER"

@@ -46,7 +46,12 @@ done
 "$pprt" bake scene.ply --progressive --level 2 --bounces 8 --albedo 0.8,0.6,0.4 -o rgbref.pprt -q
 mpi scene.ply "${opts[@]}" --albedo 0.8,0.6,0.4 --mode v1 -o rgb.pprt
 same rgb.pprt rgbref.pprt
-test -s v1.timeline.csv && test -s v1.timeline.png && test -s v1.timeline.levels.csv || fail "no timeline"
+test -s v1.timeline.csv && test -s v1.timeline.levels.csv || fail "no timeline"
+test ! -e v1.timeline.png || fail "pprt-cluster drew the timeline itself (bench/plot_timeline.py does)"
+"$PPRT_SOURCE_DIR/bench/plot_timeline.py" v1.timeline -o v1.timeline.png > /dev/null || fail "plot_timeline.py failed"
+head -c 8 v1.timeline.png | od -An -tx1 | grep -q '89 50 4e 47 0d 0a 1a 0a' || fail "plot_timeline.py wrote no PNG"
+if "$PPRT_SOURCE_DIR/bench/plot_timeline.py" no-such 2> plot.err; then fail "plot_timeline.py read a missing CSV"; fi
+grep -q 'no-such.csv' plot.err || fail "plot_timeline.py's error does not name the file"
 grep -q "^0,2,publish" v1.timeline.csv || fail "timeline lacks the master's publication"
 grep -q ",ir," v1.timeline.csv || fail "V1 timeline lacks worker IR"
 grep -q ",master-ir," v2.timeline.csv || fail "V2 timeline lacks master IR"

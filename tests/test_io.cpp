@@ -12,6 +12,7 @@
 #include <sstream>
 
 #include "io/pprt_file.h"
+#include "io/testing.h"
 #include "scene/scene.h"
 #include "support.h"
 

@@ -12,12 +12,14 @@
 #include <fstream>
 
 #include "cluster/cluster.h"
+#include "cluster/testing.h"
 
 int main(int argc, char** argv) {
   using namespace pprt::cluster;
   keepRank();
   CLI::App app{"pprt-cluster: progressive precomputed radiance transfer on an MPI cluster"};
   ClusterOptions o;
+  ClusterTesting t;  // tests, tuning and measurement (cluster/testing.h)
   app.add_option("mesh", o.mesh, "input mesh (PLY, OBJ, OFF, STL); every rank reads it");
   app.add_option("-o,--output", o.output, "output transport (.pprt); every level also as T.L{r}.pprt")->capture_default_str();
   app.add_option("--max-level,--level", o.maxLevel, "last direction level r (6*4^r cells)")->capture_default_str()->check(CLI::Range(0, 7));
@@ -35,7 +37,8 @@ int main(int argc, char** argv) {
       ->capture_default_str()
       ->check(CLI::IsMember({"shading", "winding"}));
   app.add_flag("--resume", o.resume, "continue after the last intact level file of a failed run");
-  app.add_option("--timeline", o.timeline, "prefix of the timeline CSV/PNG and the levels CSV (default: OUTPUT.timeline)");
+  app.add_option("--timeline", o.timeline,
+                 "prefix of the timeline CSV and the levels CSV (default: OUTPUT.timeline; plot: bench/plot_timeline.py)");
   app.add_option("--report", o.report, "JSON report (default: OUTPUT.report.json)");
   bool noCompress = false, noAdaptive = false, noSkipHorizon = false, noSkipGrey = false, noSkipUnoccluded = false, noReuse = false;
   std::string compress = "auto";
@@ -45,20 +48,21 @@ int main(int argc, char** argv) {
       ->check(CLI::IsMember({"auto", "on", "off"}))
       ->capture_default_str();
   app.add_flag("--no-compress", noCompress, "the same as --compress off");
-  app.add_flag("--no-adaptive", noAdaptive, "run every bounce up to --bounces");
-  app.add_flag("--no-skip-horizon", noSkipHorizon, "trace cells below the horizon too");
-  app.add_flag("--no-skip-grey", noSkipGrey, "three channels for a grey albedo");
-  app.add_flag("--no-skip-unoccluded", noSkipUnoccluded, "run IR even when nothing is occluded");
-  app.add_flag("--no-reuse-rays", noReuse, "retrace every level's rays");
   app.add_flag("-q,--quiet", o.quiet, "print nothing but errors");
-  // Tuning and tests.
   app.add_option("--heartbeat-timeout", o.heartbeatTimeout, "seconds of silence after which a rank is declared dead")->capture_default_str();
-  app.add_option("--task-factor", o.taskFactor, "task size = remaining / (factor * workers)")->capture_default_str();
-  app.add_option("--task-min", o.taskMin, "smallest task (vertices)")->capture_default_str();
-  app.add_option("--shuffle-tasks", o.shuffleSeed, "hand tasks out in a seeded random order (tests)");
-  app.add_option("--max-message", o.maxMessageBytes, "largest single MPI message in bytes (tests lower it)")->capture_default_str();
-  app.add_option("--block-bytes", o.blockBytes, "broadcast block size")->capture_default_str();
-  app.add_option("--inject-fault", o.injectFault, "tests: rank=R,kind=error|opencl|kill|hang[,level=L][,task=N]")->group("");
+  // Measurement, tuning and tests (cluster/testing.h); the test hooks are hidden from --help.
+  const std::string measurement = "Measurement (switch a skip off)", tuning = "Tuning";
+  app.add_flag("--no-adaptive", noAdaptive, "run every bounce up to --bounces")->group(measurement);
+  app.add_flag("--no-skip-horizon", noSkipHorizon, "trace cells below the horizon too")->group(measurement);
+  app.add_flag("--no-skip-grey", noSkipGrey, "three channels for a grey albedo")->group(measurement);
+  app.add_flag("--no-skip-unoccluded", noSkipUnoccluded, "run IR even when nothing is occluded")->group(measurement);
+  app.add_flag("--no-reuse-rays", noReuse, "retrace every level's rays")->group(measurement);
+  app.add_option("--task-factor", t.taskFactor, "task size = remaining / (factor * workers)")->capture_default_str()->group(tuning);
+  app.add_option("--task-min", t.taskMin, "smallest task (vertices)")->capture_default_str()->group(tuning);
+  app.add_option("--block-bytes", t.blockBytes, "broadcast block size")->capture_default_str()->group(tuning);
+  app.add_option("--max-message", t.maxMessageBytes, "tests: largest single MPI message in bytes")->group("");
+  app.add_option("--shuffle-tasks", t.shuffleSeed, "tests: hand tasks out in a seeded random order")->group("");
+  app.add_option("--inject-fault", t.injectFault, "tests: rank=R,kind=error|opencl|kill|hang[,level=L][,task=N]")->group("");
 
   std::string ca, cb;
   double tolerance = 1e-6;
@@ -88,11 +92,11 @@ int main(int argc, char** argv) {
   predict->add_option("--json", predictOut, "also write the prediction as JSON");
   CLI11_PARSE(app, argc, argv);
   o.compress = noCompress || compress == "off" ? 0 : compress == "on" ? 1 : -1;
-  o.adaptive = !noAdaptive;
-  o.skipHorizon = !noSkipHorizon;
-  o.skipGrey = !noSkipGrey;
-  o.skipUnoccluded = !noSkipUnoccluded;
-  o.reuseRays = !noReuse;
+  t.adaptive = !noAdaptive;
+  t.skipHorizon = !noSkipHorizon;
+  t.skipGrey = !noSkipGrey;
+  t.skipUnoccluded = !noSkipUnoccluded;
+  t.reuseRays = !noReuse;
   try {
     if (*compare) return compareTransports(ca, cb, tolerance);
     if (*make) {
@@ -105,12 +109,17 @@ int main(int argc, char** argv) {
       return 0;
     }
     MpiSession mpi(&argc, &argv);
-    if (*self) return selfTestComm(testBytes, o.blockBytes == (size_t(4) << 20) ? 256 << 10 : o.blockBytes, o.maxMessageBytes == (size_t(1) << 30) ? 100000 : o.maxMessageBytes);
+    if (*self) {
+      // Small defaults, so the self-test crosses block and message boundaries.
+      const ClusterTesting defaults;
+      return selfTestComm(testBytes, t.blockBytes == defaults.blockBytes ? 256 << 10 : t.blockBytes,
+                          t.maxMessageBytes == defaults.maxMessageBytes ? 100000 : t.maxMessageBytes);
+    }
     if (o.mesh.empty()) {
       if (mpi.rank() == 0) std::fprintf(stderr, "pprt-cluster: error: no mesh given (see --help)\n");
       return 2;
     }
-    return runCluster(o);
+    return runCluster(o, t);
   } catch (const std::exception& e) {
     std::fprintf(stderr, "pprt-cluster: error: %s\n", e.what());
     return 1;

@@ -3,7 +3,7 @@
 find_package(MPI REQUIRED COMPONENTS CXX)
 file(GLOB PPRT_CLUSTER_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp)
 add_library(pprt_cluster STATIC ${PPRT_CLUSTER_SOURCES})
-target_link_libraries(pprt_cluster PUBLIC pprt_core MPI::MPI_CXX ZLIB::ZLIB PkgConfig::STB Threads::Threads
+target_link_libraries(pprt_cluster PUBLIC pprt_core MPI::MPI_CXX ZLIB::ZLIB Threads::Threads
   nlohmann_json::nlohmann_json)
 target_compile_options(pprt_cluster PRIVATE ${PPRT_WARNINGS})
 # Tests that need the cluster layer compile only where it is built.

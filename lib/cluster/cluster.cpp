@@ -140,7 +140,7 @@ uint64_t fnv(uint64_t h, const void* data, size_t n) {
 }
 }  // namespace
 
-uint64_t sceneFingerprint(const SceneData& s, const ClusterOptions& o) {
+uint64_t sceneFingerprint(const SceneData& s, const RunOptions& o) {
   uint64_t h = 14695981039346656037ull;
   h = fnv(h, s.positions.data(), s.positions.size() * sizeof(float));
   h = fnv(h, s.triangles.data(), s.triangles.size() * sizeof(uint32_t));
@@ -175,9 +175,11 @@ void prepareContext(Context& c) {
   b.threads = c.threads;
 }
 
-int runCluster(const ClusterOptions& options) {
+int runCluster(const ClusterOptions& options) { return runCluster(options, ClusterTesting{}); }
+
+int runCluster(const ClusterOptions& options, const ClusterTesting& testing) {
   Context c;
-  c.opt = options;
+  c.opt = RunOptions{options, testing};
   MPI_Comm_rank(MPI_COMM_WORLD, &c.rank);
   MPI_Comm_size(MPI_COMM_WORLD, &c.size);
   c.pid = int(getpid());
@@ -277,7 +279,6 @@ int runSingleNode(Context& c) {
   const std::string prefix = c.opt.timeline.empty() ? stripExtension(c.opt.output) + ".timeline" : c.opt.timeline;
   writeTimelineCsv(prefix + ".csv", c.intervals);
   writePublicationsCsv(prefix + ".levels.csv", pubs);
-  drawTimelinePng(prefix + ".png", c.intervals, pubs, 1, "pprt-cluster, 1 rank (single-node bake)");
   const std::string reportPath = c.opt.report.empty() ? stripExtension(c.opt.output) + ".report.json" : c.opt.report;
   nlohmann::json j = nlohmann::json::parse(res.reportJson);
   j["ranks"] = 1;

@@ -25,27 +25,20 @@ struct ClusterOptions {
   std::string mode = "auto";
   int maxLevel = 4, bounces = 8;
   double threshold = 1e-3;
-  bool adaptive = true, skipHorizon = true, skipGrey = true, skipUnoccluded = true, reuseRays = true;
   std::string backFaces = "shading";  // the bake's back_faces rule: "shading" or "winding"
   bool resume = false, quiet = false;
   // zlib for broadcasts: 1 on, 0 off, -1 auto = per kind of broadcast (A, T0, T_b), whichever the
   // broadcast model says is faster with this run's measured bandwidth and zlib speed and ratio.
   int compress = -1;
   int threads = 0;               // per rank; 0 = the node's cores / ranks on the node
-  std::string timeline;          // prefix for PREFIX.csv, PREFIX.png, PREFIX.levels.csv (default: the output's)
+  std::string timeline;          // prefix for PREFIX.csv, PREFIX.levels.csv (default: the output's)
   std::string report;            // JSON report path (default: PREFIX.json)
-  size_t maxMessageBytes = size_t(1) << 30;  // p2p chunk size (tests lower it)
-  size_t blockBytes = size_t(4) << 20;       // broadcast block size
   double heartbeatTimeout = 60;  // seconds without a message before a rank is declared dead
-  double taskFactor = 2;
-  uint64_t taskMin = 64;
-  uint64_t shuffleSeed = 0;      // hand tasks out in a seeded random order (0: in order)
-  std::string injectFault;       // tests: "rank=2,kind=error|opencl|kill|hang[,level=L][,task=N]"
 };
 
 // Runs the bake on MPI_COMM_WORLD (MPI already initialised with MPI_Init_thread). Returns the exit
 // code on rank 0 (0 = success); a failure anywhere ends the job through MPI_Abort with a message
-// naming the rank and the cause.
+// naming the rank and the cause. Test hooks, tuning and measurement switches: cluster/testing.h.
 int runCluster(const ClusterOptions& options);
 
 // MPI_Init_thread(FUNNELED) / MPI_Finalize, and the thread budget per rank.

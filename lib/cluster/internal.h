@@ -9,6 +9,7 @@
 
 #include "cluster/cluster.h"
 #include "cluster/comm.h"
+#include "cluster/testing.h"
 #include "cluster/timeline.h"
 #include "scene/scene.h"
 #include "transport/bake.h"
@@ -43,8 +44,11 @@ struct Fault {
   static Fault parse(const std::string& spec);
 };
 
+// A run's options: the product's and the test hooks, tuning and measurement switches, in one place.
+struct RunOptions : ClusterOptions, ClusterTesting {};
+
 struct Context {
-  ClusterOptions opt;
+  RunOptions opt;
   int rank = 0, size = 1, threads = 1, localRanks = 1, pid = 0;
   std::string host;
   MPI_Comm world = MPI_COMM_WORLD, bcast = MPI_COMM_NULL;
@@ -66,7 +70,7 @@ struct Context {
 std::shared_ptr<SceneData> loadClusterScene(const ClusterOptions& o);
 // Loads the scene and fills channels, fingerprint and the bake options.
 void prepareContext(Context& c);
-uint64_t sceneFingerprint(const SceneData& s, const ClusterOptions& o);
+uint64_t sceneFingerprint(const SceneData& s, const RunOptions& o);
 std::string levelPath(const std::string& path, int level);
 std::string stripExtension(const std::string& path);
 

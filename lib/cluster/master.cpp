@@ -1288,11 +1288,6 @@ private:
     }
     writeTimelineCsv(prefix + ".csv", all);
     writePublicationsCsv(prefix + ".levels.csv", pubs);
-    std::string title = "pprt-cluster " + c_.opt.mode + ", " + std::to_string(c_.size) + " ranks, " +
-                        std::to_string(nv_) + " vertices, levels " +
-                        std::to_string(levelRuns_.empty() ? 0 : levelRuns_.front().level) + "-" +
-                        std::to_string(c_.opt.maxLevel);
-    drawTimelinePng(prefix + ".png", all, pubs, c_.size, title);
     json j;
     j["ranks"] = c_.size;
     j["threads_per_rank"] = c_.threads;
@@ -1343,8 +1338,8 @@ private:
     if (!c_.opt.quiet) {
       std::printf("level  directions  mode  ready (ms)\n");
       for (const Publication& p : pubs) std::printf("%5d  %10d  %4s  %14.1f\n", p.level, p.cells, p.mode.c_str(), p.ms);
-      std::printf("timeline: %s.csv, %s.png; levels: %s.levels.csv; report: %s\nwrote %s\n", prefix.c_str(),
-                  prefix.c_str(), prefix.c_str(), reportPath.c_str(), c_.opt.output.c_str());
+      std::printf("timeline: %s.csv; levels: %s.levels.csv; report: %s\nwrote %s\n", prefix.c_str(), prefix.c_str(),
+                  reportPath.c_str(), c_.opt.output.c_str());
       std::fflush(stdout);
     }
     link_.flush(30, nullptr);

@@ -1,5 +1,6 @@
 // The cluster timeline (docs/cluster.md, the paper's Figure 7): per rank, the busy intervals of each pass
-// and level, as CSV and as a PNG; plus each level's publication time (the paper's Table 2).
+// and level, as CSV, plus each level's publication time (the paper's Table 2); bench/plot_timeline.py
+// draws the figure from the two CSVs.
 #pragma once
 #include <string>
 #include <vector>
@@ -23,9 +24,5 @@ struct Publication {
 
 void writeTimelineCsv(const std::string& path, const std::vector<Interval>& intervals);
 void writePublicationsCsv(const std::string& path, const std::vector<Publication>& pubs);
-// Rows are ranks (rank 0, the master, on top); light grey = trace/DS on workers, black = IR on the
-// master, dark blue = IR on workers, orange = broadcasts; red ticks = level publications.
-void drawTimelinePng(const std::string& path, const std::vector<Interval>& intervals,
-                     const std::vector<Publication>& pubs, int ranks, const std::string& title);
 
 }  // namespace pprt::cluster

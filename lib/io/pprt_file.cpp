@@ -24,6 +24,7 @@
 #include <new>
 
 #include "core/common.h"
+#include "io/testing.h"
 
 namespace pprt {
 

@@ -40,10 +40,6 @@ void writeRadiancePly(const std::string& path, const std::vector<float>& positio
                       const std::vector<float>& normals, const std::vector<uint32_t>& triangles,
                       const std::vector<float>& rgb);
 
-// Raw bytes per block the writer uses: default 8 MiB, at most 64 MiB (the format's limit, which the reader
-// enforces). Tests lower it to get many-block files cheaply. Returns the previous value.
-size_t setTransportBlockBytes(size_t bytes);
-
 // Atomic write helper: calls write(tmpPath), then renames to path; removes the temporary on error.
 void writeAtomically(const std::string& path, const std::function<void(const std::string& tmpPath)>& write);
 
