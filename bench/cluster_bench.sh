@@ -76,9 +76,9 @@ done
 
 mkdir -p "$out"
 for m in v1 v2; do
-  "$here/plot_timeline.py" "m_bunny_plane_$m.timeline" -o "$out/cluster_timeline_$m.png" > /dev/null
+  cp "m_bunny_plane_$m.timeline.csv" "$out/cluster_timeline_$m.csv"
+  cp "m_bunny_plane_$m.timeline.levels.csv" "$out/cluster_timeline_$m.levels.csv"
+  "$here/plot_timeline.py" "$out/cluster_timeline_$m" > /dev/null
 done
-cp m_bunny_plane_v1.timeline.csv "$out/cluster_timeline_v1.csv"
-cp m_bunny_plane_v2.timeline.csv "$out/cluster_timeline_v2.csv"
 python3 "$here/cluster_report.py" "$work" "$out" "$R" "$RP" "$RPAPER"
 echo "wrote $out/cluster_bench.md"

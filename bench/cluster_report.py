@@ -191,5 +191,5 @@ for n in nodes:
 write_csv("cluster_nodes.csv", ["nodes"] + sum([["L%d_v1_ms" % r, "L%d_v2_ms" % r] for r in levels], []), rows)
 
 md.append("\nFigure 7 analogues (bunny on a plane, P = 3, levels 0-%d): `docs/cluster_timeline_v1.png`, "
-          "`docs/cluster_timeline_v2.png` (CSV beside them).\n" % R)
+          "`docs/cluster_timeline_v2.png` (`bench/plot_timeline.py` over the CSV beside them).\n" % R)
 open(os.path.join(out, "cluster_bench.md"), "w").write("\n".join(md) + "\n")

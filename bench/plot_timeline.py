@@ -2,7 +2,7 @@
 """Plots a pprt-cluster timeline (the paper's Figure 7): one row per rank, the busy intervals of each
 pass, red ticks at the levels' publications.
    bench/plot_timeline.py PREFIX [-o PNG] [--title TEXT]
-reads PREFIX.csv (rank,level,pass,bounce,start_ms,end_ms) and PREFIX.levels.csv
+reads PREFIX.csv (rank,level,pass,bounce,start_ms,end_ms) and, when it exists, PREFIX.levels.csv
 (level,directions,mode,published_ms), both written by pprt-cluster (--timeline PREFIX, default
 OUTPUT.timeline); writes PREFIX.png unless -o says otherwise."""
 import argparse
@@ -53,7 +53,11 @@ def read(path, columns):
 
 
 intervals = read(timeline, ["rank", "level", "pass", "start_ms", "end_ms"])
-pubs = read(levels, ["level", "directions", "mode", "published_ms"])
+pubs = []
+if levels.exists():
+    pubs = read(levels, ["level", "directions", "mode", "published_ms"])
+else:  # e.g. a timeline CSV kept without its levels CSV
+    print(f"plot_timeline.py: no {levels}: the publications are not marked", file=sys.stderr)
 if not intervals:
     sys.exit(f"plot_timeline.py: {timeline}: no intervals")
 ranks = int(max(i["rank"] for i in intervals)) + 1
@@ -77,10 +81,10 @@ ax.set_ylim(ranks - 0.5, -1.3)  # rank 0, the master, on top; room above it for 
 ax.set_xlim(0, tmax * scale * 1.01)
 ax.set_xlabel("time since the start (s)" if seconds else "time since the start (ms)")
 ax.grid(axis="x", color="#e1e1eb")
-modes = "/".join(dict.fromkeys(p["mode"] for p in pubs)) or "?"
-levels_run = sorted(int(p["level"]) for p in pubs)
-ax.set_title(args.title or f"pprt-cluster {modes}, {ranks} rank{'s' if ranks > 1 else ''}"
-             + (f", levels {levels_run[0]}-{levels_run[-1]}" if levels_run else ""))
+modes = "/".join(dict.fromkeys(p["mode"] for p in pubs))
+levels_run = sorted({int(i["level"]) for i in intervals})
+ax.set_title(args.title or f"pprt-cluster{' ' + modes if modes else ''}, {ranks} rank{'s' if ranks > 1 else ''}, "
+             f"levels {levels_run[0]}-{levels_run[-1]}")
 used = dict.fromkeys(i["pass"] for i in intervals)
 ax.legend(handles=[Patch(color=c, label=label) for name, (c, label) in PASSES.items() if name in used],
           loc="upper center", bbox_to_anchor=(0.5, -0.25 if ranks < 4 else -0.12), ncol=7, frameon=False, fontsize=9)

@@ -437,7 +437,7 @@ int main(int argc, char** argv) {
       << "Full data: [time_vs_error.csv](time_vs_error.csv).\n\n"
       << "![bake time vs relative RMSE](time_vs_error.png)\n\n(The plot: `bench/plot_time_vs_error.py`, "
          "matplotlib over the CSV.)\n\n"
-      << "Error = per-vertex luminance against a path-traced reference (`lib/reference`: double precision, "
+      << "Error = per-vertex luminance against a path-traced reference (`lib/tools/reference.cpp`: double precision, "
          "continuous sphere, true hit points, 8 bounces, next-event estimation + cosine sampling with MIS), "
          "relative RMSE = RMSE / mean reference luminance with the reference's noise removed "
          "(sqrt(max(0, MSE - mean squared standard error))). Albedo 0.8 grey. Bake time: `runBake` wall time "
