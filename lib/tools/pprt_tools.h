@@ -1,9 +1,10 @@
-/* pprt's tools (the `pprt` CLI, pprt-cluster, the benchmarks and the tests link them; the static
+/* pprt's tools (the `pprt` CLI, the benchmarks and the tests link them; the static
  * library pprt_tools, not part of libpprt.so and not installed): pictures of relit transports and
  * environments, tone mapping, text, PNG/EXR writers, the reference path tracer and the bake's
  * measurement switches. Same handle types and PPRTError convention as pprt/pprt.h; errors are
  * reported on the device of the handle passed (pprtGetLastErrorMessage), calls without a handle on
- * the NULL device.
+ * the NULL device. pprt_tools carries the engine (statically): a program links it instead of
+ * libpprt.so, never both, or it would hold two engines whose handles and messages do not mix.
  */
 #ifndef PPRT_TOOLS_H
 #define PPRT_TOOLS_H
