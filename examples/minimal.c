@@ -5,8 +5,10 @@
 #include <stdio.h>
 #include <pprt/pprt.h>
 
-#define CHECK(call) do { PPRTError e_ = (call); if (e_ != PPRT_ERROR_NONE) { \
-  fprintf(stderr, "%s: %s\n", pprtGetErrorString(e_), pprtGetLastErrorMessage(device)); return 1; } } while (0)
+/* The error's message is kept on the device (on the NULL device for calls made without one). */
+#define CHECK(call) do { PPRTError e_ = (call); if (e_ != PPRT_ERROR_NONE) { const char* m_ = NULL; \
+  if (pprtGetDeviceError(device, &m_) == PPRT_ERROR_NONE) pprtGetDeviceError(NULL, &m_); \
+  fprintf(stderr, "%s: %s\n", pprtGetErrorString(e_), m_ ? m_ : ""); return 1; } } while (0)
 
 int main(void) {
   static const float positions[] = {1, 0, 0, -1, 0, 0, 0, 1, 0, 0, -1, 0, 0, 0, 1, 0, 0, -1};
@@ -17,7 +19,8 @@ int main(void) {
   PPRTTransport transport = NULL;
   PPRTEnvironment sky = NULL;
   float rgb[3 * 6];
-  CHECK(pprtNewDevice(NULL, &device));
+  CHECK(pprtNewDevice(&device));
+  CHECK(pprtCommitDevice(device)); /* PoCL's CPU device, or $PPRT_DEVICE */
   CHECK(pprtNewSceneFromArrays(device, positions, 6, triangles, 8, NULL, &scene));
   CHECK(pprtSetSceneAlbedo(scene, 0.5f, 0.5f, 0.5f));
   CHECK(pprtNewBake(scene, &bake));

@@ -4,7 +4,15 @@
 int pprt_api_c99_check(void);
 int pprt_api_c99_check(void) {
   PPRTDevice device = NULL;
-  PPRTError err = pprtNewDevice("verbose=0", &device);
-  if (err != PPRT_ERROR_NONE) return (int)err;
-  return (int)pprtReleaseDevice(device);
+  const char* message = NULL;
+  int64_t threads = 0;
+  PPRTError err = pprtNewDevice(&device);
+  if (err != PPRT_ERROR_NONE) return (int)pprtGetDeviceError(NULL, &message);
+  pprtSetDeviceBool(device, "verbose", 0);
+  pprtSetDeviceInt(device, "threads", 2);
+  pprtGetDeviceInt(device, "threads", &threads);
+  err = pprtCommitDevice(device);
+  if (err != PPRT_ERROR_NONE) err = pprtGetDeviceError(device, &message);
+  pprtReleaseDevice(device);
+  return (int)err + (int)threads;
 }

@@ -13,18 +13,16 @@
 
 #include "pprt/pprt.h"
 #include "pprt/pprt.hpp"
+#include "api_util.h"
 #include "support.h"
 
 namespace {
 
 struct Fixture {
   PPRTDevice dev = nullptr;
-  Fixture() { REQUIRE(pprtNewDevice("verbose=0", &dev) == PPRT_ERROR_NONE); }
+  Fixture() { REQUIRE(pprt_test::newCommittedDevice(&dev) == PPRT_ERROR_NONE); }
   ~Fixture() { pprtReleaseDevice(dev); }
-  std::string message() const {
-    const char* m = pprtGetLastErrorMessage(dev);
-    return m ? m : "";
-  }
+  std::string message() const { return pprt_test::errorMessage(dev); }
 };
 
 PPRTScene octahedron(PPRTDevice dev) {
@@ -53,8 +51,9 @@ TEST_CASE("null handles and bad arguments return errors with messages", "[api]")
   CHECK(pprtReleaseBake(nullptr) == PPRT_ERROR_INVALID_ARGUMENT);
   CHECK(pprtReleaseTransport(nullptr) == PPRT_ERROR_INVALID_ARGUMENT);
   CHECK(pprtReleaseEnvironment(nullptr) == PPRT_ERROR_INVALID_ARGUMENT);
-  CHECK(pprtNewDevice(nullptr, nullptr) == PPRT_ERROR_INVALID_ARGUMENT);
-  CHECK(std::string(pprtGetLastErrorMessage(nullptr)).find("NULL") != std::string::npos);
+  pprt_test::errorMessage(nullptr);  // what earlier cases left
+  CHECK(pprtNewDevice(nullptr) == PPRT_ERROR_INVALID_ARGUMENT);
+  CHECK(pprt_test::errorMessage(nullptr).find("NULL") != std::string::npos);
   PPRTScene s = nullptr;
   CHECK(pprtNewSceneFromFile(f.dev, nullptr, &s) == PPRT_ERROR_INVALID_ARGUMENT);
   CHECK(pprtNewSceneFromFile(nullptr, "x.ply", &s) == PPRT_ERROR_INVALID_ARGUMENT);
@@ -72,26 +71,34 @@ TEST_CASE("null handles and bad arguments return errors with messages", "[api]")
 TEST_CASE("unknown option names and out-of-range values are errors on set", "[api]") {
   Fixture f;
   PPRTDevice d2 = nullptr;
-  CHECK(pprtNewDevice("colour=blue", &d2) == PPRT_ERROR_INVALID_ARGUMENT);
-  CHECK(std::string(pprtGetLastErrorMessage(nullptr)).find("colour") != std::string::npos);
+  REQUIRE(pprtNewDevice(&d2) == PPRT_ERROR_NONE);
+  CHECK(pprtSetDeviceString(d2, "colour", "blue") == PPRT_ERROR_INVALID_ARGUMENT);
+  CHECK(pprt_test::errorMessage(d2).find("colour") != std::string::npos);
+  pprtReleaseDevice(d2);
   PPRTScene s = octahedron(f.dev);
   PPRTBake b = nullptr;
   REQUIRE(pprtNewBake(s, &b) == PPRT_ERROR_NONE);
   CHECK(pprtSetBakeInt(b, "levle", 2) == PPRT_ERROR_INVALID_ARGUMENT);
   CHECK(f.message().find("levle") != std::string::npos);
   CHECK(pprtSetBakeInt(b, "level", 99) == PPRT_ERROR_INVALID_ARGUMENT);
+  CHECK(f.message().find("level must be in 0..7, got 99") != std::string::npos);
   CHECK(pprtSetBakeInt(b, "progressive", 7) == PPRT_ERROR_INVALID_ARGUMENT);
+  CHECK(f.message().find("'progressive' takes 0 or 1") != std::string::npos);
   CHECK(pprtSetBakeFloat(b, "threshold", -1.0) == PPRT_ERROR_INVALID_ARGUMENT);
+  CHECK(f.message().find("'threshold' must be finite and >= 0") != std::string::npos);
   CHECK(pprtSetBakeFloat(b, "treshold", 0.1) == PPRT_ERROR_INVALID_ARGUMENT);
+  CHECK(f.message().find("treshold") != std::string::npos);
   CHECK(pprtSetSceneAlbedo(s, 1.5f, 0, 0) == PPRT_ERROR_INVALID_ARGUMENT);
+  CHECK(f.message().find("albedo red") != std::string::npos);
   int64_t v = 0;
   CHECK(pprtGetSceneInt(s, "colours", &v) == PPRT_ERROR_INVALID_ARGUMENT);
+  CHECK(f.message().find("colours") != std::string::npos);
   CHECK(pprtGetSceneInt(s, "vertices", &v) == PPRT_ERROR_NONE);
   CHECK(v == 6);
   // Execute before commit.
   PPRTTransport t = nullptr;
   CHECK(pprtExecuteBake(b, &t) == PPRT_ERROR_INVALID_OPERATION);
-  CHECK(f.message().find("pprtCommitBake") != std::string::npos);
+  CHECK(f.message() == "bake not committed (call pprtCommitBake)");
   PPRTEnvironment e = nullptr;
   REQUIRE(pprtNewEnvironment(f.dev, "constant:1,1,1", &e) == PPRT_ERROR_NONE);
   CHECK(pprtSetEnvironmentString(e, "layout", "hexagonal") == PPRT_ERROR_INVALID_ARGUMENT);
@@ -105,7 +112,7 @@ TEST_CASE("unknown option names and out-of-range values are errors on set", "[ap
 
 TEST_CASE("handles can be released in any order and results outlive their parents", "[api]") {
   PPRTDevice dev = nullptr;
-  REQUIRE(pprtNewDevice(nullptr, &dev) == PPRT_ERROR_NONE);
+  REQUIRE(pprt_test::newCommittedDevice(&dev) == PPRT_ERROR_NONE);
   PPRTScene s = octahedron(dev);
   PPRTBake b = nullptr;
   REQUIRE(pprtNewBake(s, &b) == PPRT_ERROR_NONE);
@@ -138,7 +145,9 @@ TEST_CASE("handles can be released in any order and results outlive their parent
     CHECK(pprtRelightArray(t, light.data(), light.size(), fromArray, 17) == PPRT_ERROR_INVALID_ARGUMENT);
     light[3 * 5 + 2] = std::numeric_limits<float>::quiet_NaN();
     CHECK(pprtRelightArray(t, light.data(), light.size(), fromArray, 18) == PPRT_ERROR_INVALID_ARGUMENT);
-    CHECK_THAT(pprtGetLastErrorMessage(dev), Catch::Matchers::Contains("light of cell 5 (channel 2) is not finite"));  // dev lives on in t
+    pprt_test::errorMessage(dev);  // the two count errors above
+    CHECK(pprtRelightArray(t, light.data(), light.size(), fromArray, 18) == PPRT_ERROR_INVALID_ARGUMENT);
+    CHECK_THAT(pprt_test::errorMessage(dev), Catch::Matchers::Contains("light of cell 5 (channel 2) is not finite"));  // dev lives on in t
     CHECK(pprtRelightArray(t, nullptr, 0, fromArray, 18) == PPRT_ERROR_INVALID_ARGUMENT);
   }
   CHECK(pprtReleaseTransport(t) == PPRT_ERROR_NONE);
@@ -228,7 +237,7 @@ TEST_CASE("a missing or malformed mesh file gives a clear error", "[api]") {
 TEST_CASE("the OpenCL program binary cache: built from source once, then loaded; bad files rebuilt", "[api][cache]") {
   namespace fs = std::filesystem;
   const std::string dir = pprt_test::tempDir() + "/program-cache";
-  const std::string config = "cache=" + dir;
+  const std::string config = dir;
   auto origin = [](PPRTDevice d) {
     const char* v = nullptr;
     REQUIRE(pprtGetDeviceString(d, "program", &v) == PPRT_ERROR_NONE);
@@ -253,9 +262,11 @@ TEST_CASE("the OpenCL program binary cache: built from source once, then loaded;
       for (auto& e : fs::directory_iterator(dir)) out.push_back(e.path().string());
     return out;
   };
-  auto run = [&](const std::string& cfg, std::string* from) {
+  auto run = [&](const std::string& cache, std::string* from) {
     PPRTDevice d = nullptr;
-    REQUIRE(pprtNewDevice(cfg.c_str(), &d) == PPRT_ERROR_NONE);
+    REQUIRE(pprtNewDevice(&d) == PPRT_ERROR_NONE);
+    REQUIRE(pprtSetDeviceString(d, "cache", cache.c_str()) == PPRT_ERROR_NONE);
+    REQUIRE(pprtCommitDevice(d) == PPRT_ERROR_NONE);
     *from = origin(d);
     std::vector<float> v = bakeOn(d);
     REQUIRE(pprtReleaseDevice(d) == PPRT_ERROR_NONE);  // waits for the binary to be written
@@ -287,7 +298,7 @@ TEST_CASE("the OpenCL program binary cache: built from source once, then loaded;
   }
   SECTION("cache=off neither reads nor writes") {
     fs::remove_all(dir);
-    CHECK(run("cache=off", &from) == first);
+    CHECK(run("off", &from) == first);
     CHECK(from == "source");
     CHECK(files().empty());
   }

@@ -13,6 +13,7 @@
 #include <vector>
 
 #include "pprt/pprt.h"
+#include "api_util.h"
 
 namespace {
 
@@ -47,11 +48,14 @@ std::string lower(std::string s) {
 
 struct Device {
   PPRTDevice dev = nullptr;
-  Device() { REQUIRE(pprtNewDevice("verbose=0", &dev) == PPRT_ERROR_NONE); }
+  Device() { REQUIRE(pprt_test::newCommittedDevice(&dev) == PPRT_ERROR_NONE); }
   ~Device() { pprtReleaseDevice(dev); }
+  // The pending error's message, or the last one taken (a query clears the pending error).
+  mutable std::string last;
   std::string message() const {
-    const char* m = pprtGetLastErrorMessage(dev);
-    return m ? m : "";
+    std::string m = pprt_test::errorMessage(dev);
+    if (!m.empty()) last = m;
+    return last;
   }
 };
 

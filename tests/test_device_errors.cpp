@@ -19,14 +19,12 @@
 #include <string>
 
 #include "pprt/pprt.h"
+#include "api_util.h"
 #include "support.h"
 
 namespace {
 
-std::string lastMessage(PPRTDevice dev) {
-  const char* m = pprtGetLastErrorMessage(dev);
-  return m ? m : "";
-}
+std::string lastMessage(PPRTDevice dev) { return pprt_test::errorMessage(dev); }
 
 // Runs f in a forked child; returns "<code>\n<message>" as the child wrote it.
 template <class F> std::string inChild(F&& f) {
@@ -94,9 +92,11 @@ TEST_CASE("no OpenCL platform gives UNSUPPORTED_DEVICE", "[device]") {
   std::string out = inChild([&] {
     setenv("OCL_ICD_VENDORS", empty.c_str(), 1);  // ocl-icd: vendors are read from this folder only
     PPRTDevice dev = nullptr;
-    PPRTError e = pprtNewDevice(nullptr, &dev);
-    if (dev) pprtReleaseDevice(dev);
-    return result(e, nullptr);
+    if (pprtNewDevice(&dev) != PPRT_ERROR_NONE) return std::string("pprtNewDevice failed");
+    PPRTError e = pprtCommitDevice(dev);  // the platforms are looked for at commit
+    std::string r = result(e, dev);
+    pprtReleaseDevice(dev);
+    return r;
   });
   INFO(out);
   INFO("ocl-icd (Debian's OpenCL ICD loader, a dependency) reads its vendors from OCL_ICD_VENDORS only");
@@ -116,7 +116,7 @@ TEST_CASE("an allocation failure gives OUT_OF_MEMORY", "[device][no-sanitizer]")
   std::string out = inChild([&] {
     PPRTDevice dev = nullptr;
     PPRTScene scene = nullptr;
-    if (pprtNewDevice("verbose=0", &dev) != PPRT_ERROR_NONE) return std::string("device failed");
+    if (pprt_test::newCommittedDevice(&dev) != PPRT_ERROR_NONE) return std::string("device failed");
     if (pprtNewSceneFromFile(dev, mesh.c_str(), &scene) != PPRT_ERROR_NONE) return std::string("scene failed");
     pprtSetSceneAlbedo(scene, 0.8f, 0.5f, 0.3f);
     PPRTBake warm = nullptr;
@@ -156,7 +156,7 @@ TEST_CASE("PPRT_DEVICE naming no device lists the devices", "[device]") {
   std::string name;
   {
     PPRTDevice dev = nullptr;
-    REQUIRE(pprtNewDevice("verbose=0", &dev) == PPRT_ERROR_NONE);
+    REQUIRE(pprt_test::newCommittedDevice(&dev) == PPRT_ERROR_NONE);
     const char* n = nullptr;
     REQUIRE(pprtGetDeviceString(dev, "name", &n) == PPRT_ERROR_NONE);
     name = n;
@@ -165,23 +165,39 @@ TEST_CASE("PPRT_DEVICE naming no device lists the devices", "[device]") {
   {
     EnvGuard g("PPRT_DEVICE", "no-such-device-xyz");
     PPRTDevice dev = nullptr;
-    CHECK(pprtNewDevice(nullptr, &dev) == PPRT_ERROR_UNSUPPORTED_DEVICE);
-    CHECK(dev == nullptr);
-    const std::string msg = lastMessage(nullptr);
+    REQUIRE(pprtNewDevice(&dev) == PPRT_ERROR_NONE);
+    const char* selector = nullptr;
+    REQUIRE(pprtGetDeviceString(dev, "device", &selector) == PPRT_ERROR_NONE);
+    CHECK(std::string(selector) == "no-such-device-xyz");  // the environment's default, before any set
+    CHECK(pprtCommitDevice(dev) == PPRT_ERROR_UNSUPPORTED_DEVICE);
+    const std::string msg = lastMessage(dev);
+    // Still uncommitted: using it says so.
+    PPRTEnvironment env = nullptr;
+    CHECK(pprtNewEnvironment(dev, "sky", &env) == PPRT_ERROR_INVALID_OPERATION);
+    CHECK(lastMessage(dev) == "device not committed (call pprtCommitDevice)");
+    CHECK(env == nullptr);
+    pprtReleaseDevice(dev);
     INFO(msg);
     CHECK(msg.find("no-such-device-xyz") != std::string::npos);
     CHECK(msg.find("PPRT_DEVICE") != std::string::npos);
     CHECK(msg.find("devices:") != std::string::npos);
     CHECK(msg.find("0: " + name) != std::string::npos);
   }
-  // The config's device= takes precedence over the environment and fails the same way.
+  // The option "device" takes precedence over the environment and fails the same way.
   PPRTDevice dev = nullptr;
-  CHECK(pprtNewDevice("device=nothing-like-this", &dev) == PPRT_ERROR_UNSUPPORTED_DEVICE);
-  CHECK(lastMessage(nullptr).find("0: " + name) != std::string::npos);
-  CHECK(pprtNewDevice("device=97", &dev) == PPRT_ERROR_UNSUPPORTED_DEVICE);  // no device 97
+  CHECK(pprt_test::newCommittedDevice(&dev, "nothing-like-this") == PPRT_ERROR_UNSUPPORTED_DEVICE);
   CHECK(dev == nullptr);
+  for (const char* selector : {"nothing-like-this", "97"}) {  // no device 97
+    REQUIRE(pprtNewDevice(&dev) == PPRT_ERROR_NONE);
+    REQUIRE(pprtSetDeviceString(dev, "device", selector) == PPRT_ERROR_NONE);
+    CHECK(pprtCommitDevice(dev) == PPRT_ERROR_UNSUPPORTED_DEVICE);
+    const std::string msg = lastMessage(dev);
+    CHECK(msg.find(std::string("no OpenCL device matches '") + selector + "'") != std::string::npos);
+    CHECK(msg.find("0: " + name) != std::string::npos);
+    pprtReleaseDevice(dev);
+  }
   // A matching substring works.
-  CHECK(pprtNewDevice(("device=" + name.substr(0, 4)).c_str(), &dev) == PPRT_ERROR_NONE);
+  CHECK(pprt_test::newCommittedDevice(&dev, name.substr(0, 4).c_str()) == PPRT_ERROR_NONE);
   if (dev) pprtReleaseDevice(dev);
 }
 
@@ -220,14 +236,14 @@ TEST_CASE("a kernel that does not build gives KERNEL_BUILD with the build log", 
     // The unchanged copy builds: the folder is read, not the embedded sources.
     EnvGuard g("PPRT_KERNEL_DIR", std::string(PPRT_SOURCE_KERNEL_DIR));
     PPRTDevice dev = nullptr;
-    REQUIRE(pprtNewDevice("verbose=0", &dev) == PPRT_ERROR_NONE);
+    REQUIRE(pprt_test::newCommittedDevice(&dev) == PPRT_ERROR_NONE);
     CHECK(bakeOnce(dev) == PPRT_ERROR_NONE);
     pprtReleaseDevice(dev);
   }
   {
     EnvGuard g("PPRT_KERNEL_DIR", dir);
     PPRTDevice dev = nullptr;
-    REQUIRE(pprtNewDevice("verbose=0", &dev) == PPRT_ERROR_NONE);  // the build runs in the background
+    REQUIRE(pprt_test::newCommittedDevice(&dev) == PPRT_ERROR_NONE);  // the build runs in the background
     CHECK(bakeOnce(dev) == PPRT_ERROR_KERNEL_BUILD);
     const std::string msg = lastMessage(dev);
     INFO(msg);
@@ -241,7 +257,7 @@ TEST_CASE("a kernel that does not build gives KERNEL_BUILD with the build log", 
     const std::string missing = pprt_test::tempDir() + "/no-such-kernel-dir";
     EnvGuard g("PPRT_KERNEL_DIR", missing);
     PPRTDevice dev = nullptr;
-    REQUIRE(pprtNewDevice("verbose=0", &dev) == PPRT_ERROR_NONE);
+    REQUIRE(pprt_test::newCommittedDevice(&dev) == PPRT_ERROR_NONE);
     CHECK(bakeOnce(dev) == PPRT_ERROR_KERNEL_BUILD);
     const std::string msg = lastMessage(dev);
     INFO(msg);
@@ -250,7 +266,7 @@ TEST_CASE("a kernel that does not build gives KERNEL_BUILD with the build log", 
   }
   // Unset again: the embedded kernels build.
   PPRTDevice dev = nullptr;
-  REQUIRE(pprtNewDevice("verbose=0", &dev) == PPRT_ERROR_NONE);
+  REQUIRE(pprt_test::newCommittedDevice(&dev) == PPRT_ERROR_NONE);
   CHECK(bakeOnce(dev) == PPRT_ERROR_NONE);
   pprtReleaseDevice(dev);
 }

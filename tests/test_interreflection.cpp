@@ -19,6 +19,7 @@
 #include "transport/bake.h"
 #include "transport/cl_device.h"
 #include "visibility/visibility.h"
+#include "api_util.h"
 
 using namespace pprt;
 using pprt_test::Mesh;
@@ -592,7 +593,7 @@ TEST_CASE("interreflection: rotating the mesh and the sky together leaves the ra
 
 TEST_CASE("interreflection: back_faces through the C API; the default is the shading rule, bit for bit", "[interreflection][api]") {
   PPRTDevice dev = nullptr;
-  REQUIRE(pprtNewDevice("verbose=0", &dev) == PPRT_ERROR_NONE);
+  REQUIRE(pprt_test::newCommittedDevice(&dev) == PPRT_ERROR_NONE);
   const SceneData torusScene = pprt_test::toScene(pprt_test::torus(1.0, 0.45, 24, 12, 0.25), 1.0f);
   PPRTScene scene = nullptr;
   REQUIRE(pprtNewSceneFromArrays(dev, torusScene.positions.data(), torusScene.vertexCount(), torusScene.triangles.data(),
@@ -632,8 +633,7 @@ TEST_CASE("interreflection: back_faces through the C API; the default is the sha
   PPRTBake b = nullptr;
   REQUIRE(pprtNewBake(scene, &b) == PPRT_ERROR_NONE);
   CHECK(pprtSetBakeString(b, "back_faces", "both") == PPRT_ERROR_INVALID_ARGUMENT);
-  const char* msg = pprtGetLastErrorMessage(dev);
-  CHECK(std::string(msg ? msg : "").find("back_faces") != std::string::npos);
+  CHECK(pprt_test::errorMessage(dev).find("back_faces") != std::string::npos);
   pprtReleaseBake(b);
   pprtReleaseScene(scene);
   pprtReleaseDevice(dev);

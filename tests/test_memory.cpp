@@ -24,6 +24,7 @@
 #include "shapes.h"
 #include "support.h"
 #include "transport/bake.h"
+#include "api_util.h"
 
 namespace {
 
@@ -64,7 +65,7 @@ Measured measureBake(const std::string& mesh, int level, bool progressive, bool 
     Measured m;
     PPRTDevice dev = nullptr;
     PPRTScene scene = nullptr;
-    if (pprtNewDevice("verbose=0", &dev) == PPRT_ERROR_NONE &&
+    if (pprt_test::newCommittedDevice(&dev) == PPRT_ERROR_NONE &&
         pprtNewSceneFromFile(dev, mesh.c_str(), &scene) == PPRT_ERROR_NONE) {
       if (rgb) pprtSetSceneAlbedo(scene, 0.8f, 0.5f, 0.3f);
       // Warm-up: kernels built, Embree's and PoCL's threads started, level-0 tables cached.
@@ -181,7 +182,7 @@ TEST_CASE("a bake above max_memory is refused up front with the estimate", "[mem
   REQUIRE(estimate > (16 << 20));
 
   PPRTDevice dev = nullptr;
-  REQUIRE(pprtNewDevice("verbose=0", &dev) == PPRT_ERROR_NONE);
+  REQUIRE(pprt_test::newCommittedDevice(&dev) == PPRT_ERROR_NONE);
   PPRTScene scene = nullptr;
   REQUIRE(pprtNewSceneFromArrays(dev, mesh.positions.data(), mesh.positions.size() / 3, mesh.triangles.data(),
                                  mesh.triangles.size() / 3, nullptr, &scene) == PPRT_ERROR_NONE);
@@ -196,7 +197,7 @@ TEST_CASE("a bake above max_memory is refused up front with the estimate", "[mem
   double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   CHECK(t == nullptr);
   CHECK(seconds < 5);  // refused before tracing
-  const std::string msg = pprtGetLastErrorMessage(dev);
+  const std::string msg = pprt_test::errorMessage(dev);
   INFO(msg);
   CHECK(msg.find(std::to_string(estimate >> 20) + " MiB") != std::string::npos);
   CHECK(msg.find("max_memory") != std::string::npos);
@@ -231,7 +232,7 @@ TEST_CASE("the default budget is 80% of physical memory", "[memory]") {
   INFO("physical memory " << pprt::physicalMemoryBytes() / 1e9 << " GB, estimate " << estimate / 1e9 << " GB");
   REQUIRE(estimate > budget);
   PPRTDevice dev = nullptr;
-  REQUIRE(pprtNewDevice("verbose=0", &dev) == PPRT_ERROR_NONE);
+  REQUIRE(pprt_test::newCommittedDevice(&dev) == PPRT_ERROR_NONE);
   PPRTScene scene = nullptr;
   REQUIRE(pprtNewSceneFromArrays(dev, mesh.positions.data(), mesh.positions.size() / 3, mesh.triangles.data(),
                                  mesh.triangles.size() / 3, nullptr, &scene) == PPRT_ERROR_NONE);
@@ -245,7 +246,7 @@ TEST_CASE("the default budget is 80% of physical memory", "[memory]") {
   CHECK(pprtExecuteBake(bake, &t) == PPRT_ERROR_OUT_OF_MEMORY);
   CHECK(t == nullptr);
   CHECK(pprt::peakRssBytes() - rssBefore < (int64_t(512) << 20));  // refused, not attempted
-  const std::string msg = pprtGetLastErrorMessage(dev);
+  const std::string msg = pprt_test::errorMessage(dev);
   INFO(msg);
   CHECK(msg.find(std::to_string(estimate >> 20) + " MiB") != std::string::npos);
   pprtReleaseBake(bake);

@@ -16,6 +16,7 @@
 #include "support.h"
 #include "transport/bake.h"
 #include "transport/cl_device.h"
+#include "api_util.h"
 
 using namespace pprt;
 using pprt_test::Mesh;
@@ -472,7 +473,7 @@ TEST_CASE("reference: the bake agrees where its own errors are small", "[referen
 
 TEST_CASE("reference: C API and the scene radiance PLY", "[reference][api]") {
   PPRTDevice dev = nullptr;
-  REQUIRE(pprtNewDevice(nullptr, &dev) == PPRT_ERROR_NONE);
+  REQUIRE(pprt_test::newCommittedDevice(&dev) == PPRT_ERROR_NONE);
   Mesh m = pprt_test::icosphere(2);
   PPRTScene scene = nullptr;
   REQUIRE(pprtNewSceneFromArrays(dev, m.positions.data(), m.positions.size() / 3, m.triangles.data(),
@@ -495,7 +496,7 @@ TEST_CASE("reference: C API and the scene radiance PLY", "[reference][api]") {
   // MIS needs an image map to sample.
   CHECK(pprtReferenceRadiance(scene, env, 1, 8, 1, PPRT_REFERENCE_SAMPLING_MIS, 0, rgb.data(), se.data(), n) ==
         PPRT_ERROR_INVALID_ARGUMENT);
-  CHECK(pprtGetLastErrorMessage(dev) != nullptr);
+  CHECK(!pprt_test::errorMessage(dev).empty());
   CHECK(rgb[0] == -1.0f);  // untouched on failure
   REQUIRE(pprtReferenceRadiance(scene, env, 1, 8, 1, PPRT_REFERENCE_SAMPLING_AUTO, 0, rgb.data(), se.data(), n) == PPRT_ERROR_NONE);
   for (size_t v = 0; v < n / 3; ++v) {

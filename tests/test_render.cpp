@@ -24,6 +24,7 @@
 #include "render/render.h"
 #include "sphere/cells.h"
 #include "support.h"
+#include "api_util.h"
 
 namespace fs = std::filesystem;
 
@@ -31,7 +32,7 @@ namespace {
 
 struct Device {
   PPRTDevice dev = nullptr;
-  explicit Device(const char* config = "verbose=0") { REQUIRE(pprtNewDevice(config, &dev) == PPRT_ERROR_NONE); }
+  Device() { REQUIRE(pprt_test::newCommittedDevice(&dev) == PPRT_ERROR_NONE); }
   ~Device() { pprtReleaseDevice(dev); }
 };
 
@@ -305,9 +306,11 @@ TEST_CASE("auto-exposure, text and argument errors", "[render][api]") {
 
   // Bad sizes, NULLs, a missing folder: errors with messages, no files.
   std::vector<uint8_t> px(3 * 4 * 4, 7);
+  pprt_test::errorMessage(nullptr);  // take what earlier calls left: a query returns the first error since the last
   CHECK(pprtWriteImagePNG(nullptr, px.data(), 4, 4) == PPRT_ERROR_INVALID_ARGUMENT);
+  CHECK(pprt_test::errorMessage(nullptr).find("path is NULL") != std::string::npos);
   CHECK(pprtWriteImagePNG("x.png", px.data(), 0, 4) == PPRT_ERROR_INVALID_ARGUMENT);
-  CHECK(std::string(pprtGetLastErrorMessage(nullptr)).find("image size") != std::string::npos);
+  CHECK(pprt_test::errorMessage(nullptr).find("image size") != std::string::npos);
   std::string dir = pprt_test::tempDir();
   std::string missing = dir + "/no/such/folder/x.png";
   CHECK(pprtWriteImagePNG(missing.c_str(), px.data(), 4, 4) == PPRT_ERROR_IO);
@@ -325,9 +328,10 @@ TEST_CASE("auto-exposure, text and argument errors", "[render][api]") {
   REQUIRE(pprtRenderDefaultCamera(t, 0, 0, 0, 30, 1.0, &cam) == PPRT_ERROR_NONE);
   CHECK(pprtRenderDefaultCamera(t, 0, 0, 0, 0, 1.0, &cam) == PPRT_ERROR_INVALID_ARGUMENT);
   CHECK(pprtRenderImage(t, radiance.data(), 3 * 41, nullptr, &cam, 8, 8, 1, out.data(), nullptr) == PPRT_ERROR_INVALID_ARGUMENT);
+  pprt_test::errorMessage(d.dev);  // a query returns the first error since the previous one
   CHECK(pprtRenderImage(t, radiance.data(), radiance.size(), env, &cam, 8, 8, 1, out.data(), nullptr) ==
         PPRT_ERROR_INVALID_OPERATION);  // environment not committed
-  CHECK(std::string(pprtGetLastErrorMessage(d.dev)).find("pprtCommitEnvironment") != std::string::npos);
+  CHECK(pprt_test::errorMessage(d.dev).find("pprtCommitEnvironment") != std::string::npos);
   CHECK(pprtRenderImage(t, radiance.data(), radiance.size(), nullptr, &cam, 8, 8, 9, out.data(), nullptr) ==
         PPRT_ERROR_INVALID_ARGUMENT);
   CHECK(out[0] == -1.0f);  // untouched on failure

@@ -15,6 +15,7 @@
 #include "support.h"
 #include "transport/bake.h"
 #include "visibility/visibility.h"
+#include "api_util.h"
 
 using namespace pprt;
 using pprt_test::Mesh;
@@ -324,7 +325,7 @@ TEST_CASE("stability: degenerate, sliver and zero-area triangles, duplicates, no
   CHECK(std::all_of(ref.stdError.begin(), ref.stdError.end(), [](double x) { return std::isfinite(x); }));
   // Through the public API: load, bake, relight and write the PLY (which refuses non-finite values).
   PPRTDevice dev = nullptr;
-  REQUIRE(pprtNewDevice(nullptr, &dev) == PPRT_ERROR_NONE);
+  REQUIRE(pprt_test::newCommittedDevice(&dev) == PPRT_ERROR_NONE);
   PPRTScene scene = nullptr;
   REQUIRE(pprtNewSceneFromArrays(dev, m.positions.data(), m.positions.size() / 3, m.triangles.data(),
                                  m.triangles.size() / 3, nullptr, &scene) == PPRT_ERROR_NONE);
@@ -337,7 +338,7 @@ TEST_CASE("stability: degenerate, sliver and zero-area triangles, duplicates, no
   std::vector<float> rgb(m.positions.size()), se(m.positions.size());
   PPRTError status = pprtReferenceRadiance(scene, env, 2, 8, 1, PPRT_REFERENCE_SAMPLING_AUTO, 0, rgb.data(), se.data(),
                                            rgb.size());
-  INFO((pprtGetLastErrorMessage(dev) ? pprtGetLastErrorMessage(dev) : ""));
+  INFO(pprt_test::errorMessage(dev));
   REQUIRE(status == PPRT_ERROR_NONE);
   CHECK(allFinite(rgb));
   CHECK(allFinite(se));

@@ -82,9 +82,16 @@ pprt::EnvironmentRef EnvOptions::open(const pprt::DeviceRef& dev) const {
   pprt::check(pprtSetEnvironmentFloat(env.get(), "scale", scale), dev.get());
   pprt::check(pprtCommitEnvironment(env.get()), dev.get());
   const char* used = nullptr;
-  pprt::check(pprtGetEnvironmentString(env.get(), "layout", &used), dev.get());
+  pprt::check(pprtGetEnvironmentString(env.get(), "layout_used", &used), dev.get());
   std::fprintf(stderr, "environment %s: %s layout\n", spec.c_str(), used);
   return env;
+}
+
+pprt::DeviceRef openDevice(const std::string& deviceSelector) {
+  pprt::DeviceRef dev = pprt::newDevice();
+  if (!deviceSelector.empty()) dev.set("device", deviceSelector);
+  dev.commit();
+  return dev;
 }
 
 std::vector<float> parseTriple(const std::string& text, const char* what) {

@@ -46,6 +46,9 @@ struct EnvOptions {
   pprt::EnvironmentRef open(const pprt::DeviceRef& dev) const;
 };
 
+// A committed device: deviceSelector empty for the default ($PPRT_DEVICE, else PoCL's CPU device).
+pprt::DeviceRef openDevice(const std::string& deviceSelector = "");
+
 // Parses "R,G,B" (or one value for grey).
 std::vector<float> parseTriple(const std::string& text, const char* what);
 // Prints the human-readable report of a bake's JSON report.

@@ -64,7 +64,7 @@ double msSince(std::chrono::steady_clock::time_point t0) {
 
 int runBake(BakeArgs& a) {
   using Clock = std::chrono::steady_clock;
-  pprt::DeviceRef dev = pprt::newDevice(a.device.empty() ? nullptr : ("device=" + a.device).c_str());
+  pprt::DeviceRef dev = openDevice(a.device);
   pprt::EnvironmentRef env;
   if (!a.env.spec.empty()) env = a.env.open(dev);  // fail early on a bad environment
   const Clock::time_point loadStart = Clock::now();

@@ -116,7 +116,7 @@ void addDemoCommand(CLI::App& app, std::function<int()>& run) {
       block.paint(0.3f, 0.5f, 0.85f);
       scene.add(block);
 
-      pprt::DeviceRef dev = pprt::newDevice();
+      pprt::DeviceRef dev = openDevice();
       EnvOptions eo;
       eo.spec = envSpec;
       pprt::EnvironmentRef env = eo.open(dev);

@@ -19,7 +19,7 @@ struct EnvArgs {
 };
 
 int runEnv(EnvArgs& a) {
-  pprt::DeviceRef dev = pprt::newDevice();
+  pprt::DeviceRef dev = openDevice();
   pprt::EnvironmentRef env = a.env.open(dev);
   const int W = a.width, H = std::max(1, a.width / 2);
   std::vector<float> both(size_t(6) * W * H);  // top: the map, bottom: its level-R cells
@@ -32,7 +32,7 @@ int runEnv(EnvArgs& a) {
   pprt::check(pprtToneMapImage(both.data(), W, 2 * H, ev, toned.data()));
 
   const char* layout = nullptr;
-  pprt::check(pprtGetEnvironmentString(env.get(), "layout", &layout), dev.get());
+  pprt::check(pprtGetEnvironmentString(env.get(), "layout_used", &layout), dev.get());
   const std::string name = a.env.spec.substr(a.env.spec.find_last_of('/') + 1);  // npos + 1 = 0
   const std::string captions[2] = {
       name + " (" + layout + ", lat-long preview)",
@@ -56,7 +56,9 @@ int runEnv(EnvArgs& a) {
   if (!a.exr.empty()) pprt::check(pprtWriteImageEXR(a.exr.c_str(), both.data(), W, 2 * H));
   PPRTError e = pprtWriteImagePNG(a.output.c_str(), canvas.data(), W, ch);
   if (e != PPRT_ERROR_NONE) {
-    std::string message = pprtGetLastErrorMessage(nullptr) ? pprtGetLastErrorMessage(nullptr) : "";
+    const char* m = nullptr;
+    pprtGetDeviceError(nullptr, &m);
+    std::string message = m ? m : "";
     if (!a.exr.empty()) std::remove(a.exr.c_str());  // a failed command leaves no output
     throw pprt::Exception(e, std::string(pprtGetErrorString(e)) + ": " + message);
   }

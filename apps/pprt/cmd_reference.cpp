@@ -35,7 +35,7 @@ void addReferenceCommand(CLI::App& app, std::function<int()>& run) {
   cmd->add_flag("-q,--quiet", quiet, "print nothing");
   cmd->callback([&run] {
     run = [] {
-      pprt::DeviceRef dev = pprt::newDevice(device.empty() ? nullptr : ("device=" + device).c_str());
+      pprt::DeviceRef dev = openDevice(device);
       pprt::EnvironmentRef e = env.open(dev);
       pprt::SceneRef scene = pprt::loadScene(dev, mesh);
       if (!albedo.empty()) {

@@ -14,7 +14,7 @@ void addRelightCommand(CLI::App& app, std::function<int()>& run) {
   cmd->add_flag("-q,--quiet", quiet, "print nothing");
   cmd->callback([&run] {
     run = [] {
-      pprt::DeviceRef dev = pprt::newDevice();
+      pprt::DeviceRef dev = openDevice();
       pprt::EnvironmentRef e = env.open(dev);
       pprt::TransportRef t = pprt::loadTransport(dev, input);
       relightToPly(dev, t, e, output, quiet);

@@ -83,7 +83,7 @@ std::string panelLabel(const pprt::TransportRef& t, PPRTDevice dev, const std::s
 
 int runRender(RenderArgs& a) {
   if (a.width < 1 || a.height < 1) throw std::runtime_error("--width and --height must be positive");
-  pprt::DeviceRef dev = pprt::newDevice(a.device.empty() ? nullptr : ("device=" + a.device).c_str());
+  pprt::DeviceRef dev = openDevice(a.device);
   PPRTDevice d = dev.get();
   pprt::EnvironmentRef env = a.env.open(dev);  // a bad environment fails before any work
 
@@ -175,7 +175,9 @@ int runRender(RenderArgs& a) {
   if (!a.exr.empty()) pprt::check(pprtWriteImageEXR(a.exr.c_str(), all.data(), int(stride), H));
   PPRTError e = pprtWriteImagePNG(a.output.c_str(), canvas.data(), cw, ch);
   if (e != PPRT_ERROR_NONE) {
-    std::string message = pprtGetLastErrorMessage(nullptr) ? pprtGetLastErrorMessage(nullptr) : "";
+    const char* m = nullptr;
+    pprtGetDeviceError(nullptr, &m);
+    std::string message = m ? m : "";
     if (!a.exr.empty()) std::remove(a.exr.c_str());
     throw pprt::Exception(e, std::string(pprtGetErrorString(e)) + ": " + message);
   }

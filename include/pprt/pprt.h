@@ -1,17 +1,34 @@
-/* pprt: parallel progressive precomputed radiance transfer on OpenCL.
- *
- * Thread safety: every call is thread-safe. Calls that use one device are serialised on that
- * device's lock (a bake holds it only while it enqueues work, so a level callback may call back
- * into the library). Objects must not be mixed across devices.
+/* pprt: parallel progressive precomputed radiance transfer on OpenCL. The API has the shape of Intel
+ * Open Image Denoise's: opaque handles, typed options set by name, objects committed before use
+ * (commit validates the options and says what is wrong), one error type with a retrievable message.
  *
  * Ownership: every handle is reference counted. pprtNew* returns a handle with one reference;
  * pprtRetain* adds one and pprtRelease* drops one. A child (scene, bake, transport, environment)
- * retains its device, so handles may be released in any order. Release waits for work in flight.
- * Pointers handed out by pprtGet* stay valid until the owning handle is released or changed.
+ * retains its device, so handles may be released in any order. Pointers handed out by pprtGet*
+ * stay valid until the owning handle is released or changed (strings of a bake or environment:
+ * until its next set, commit or execute).
+ *
+ * Thread safety (each promise is exercised under ThreadSanitizer by tests/test_thread_safety.cpp):
+ *  - Every function may be called from any thread, concurrently with any other, on the same or on
+ *    different handles and devices, unless stated otherwise below. Handles of one device must not
+ *    be mixed with another device's.
+ *  - Releasing a handle while another thread uses it through a call in flight is safe: that call
+ *    holds its own reference (pprtExecuteBake holds the bake, its scene and the device) until it
+ *    returns; the object is freed when the last reference goes.
+ *  - pprtSetSceneAlbedo / pprtSetSceneVertexAlbedo while pprtExecuteBake runs on the same scene:
+ *    the running bake uses the scene as it was when the execute started; later executes see the
+ *    change. Setting a bake's options while it executes un-commits it for the next execute only.
+ *  - One bake executes on one thread at a time: a concurrent second pprtExecuteBake of the same
+ *    bake is INVALID_OPERATION. Different bakes, of one or several devices, run in parallel.
+ *  - Level, progress and error callbacks run on the thread that made the call, without any of the
+ *    library's locks held: they may call any function (e.g. read or save the transport handed in).
+ *  - Errors are held per device and per calling thread: a thread never sees another's errors.
  *
  * Errors: every fallible call returns a PPRTError; results come back through out-parameters, which
- * are left untouched on failure. pprtGetLastErrorMessage(device) returns the calling thread's last
- * message for that device (NULL device: the last failed device creation or load without a device).
+ * are left untouched on failure. pprtGetDeviceError(device, &message) returns the calling thread's
+ * first error on that device since its previous query, with its message, and clears it (NULL
+ * device: errors of calls that had no valid device, e.g. a NULL handle or a device-less call).
+ * No C++ exception crosses this interface.
  *
  * Layout of transport data: float32, [channel][vertex][cell], channels = 1 (grey albedo) or 3 (RGB).
  * Cells are the direction cells of docs/design.md, "Direction cells": level r has 6*4^r cells, cell j's children at r+1 are
@@ -66,30 +83,49 @@ typedef struct PPRTTransportImpl* PPRTTransport;
 PPRT_API uint32_t pprtGetVersion(void);
 /* A static name for the code ("PPRT_ERROR_IO"). Never NULL. */
 PPRT_API const char* pprtGetErrorString(PPRTError code);
-/* The calling thread's last error message for this device; NULL device: for calls without one. */
-PPRT_API const char* pprtGetLastErrorMessage(PPRTDevice device);
+/* The calling thread's first error on this device since its last query, and clears it: returns
+ * the code (PPRT_ERROR_NONE if none) and sets *message (if message is not NULL) to its text, or to
+ * NULL when there is none; the text is valid until the next pprtGetDeviceError on this device from
+ * this thread. NULL device: errors of calls made without a valid device, held per thread. */
+PPRT_API PPRTError pprtGetDeviceError(PPRTDevice device, const char** message);
 typedef void (*PPRTErrorCallback)(void* user, PPRTError code, const char* message);
-/* Called (on the failing thread) for every error raised by a call on this device. */
+/* Called (on the failing thread, with no library lock held) for every error on this device; the
+ * error is also kept for pprtGetDeviceError. */
 PPRT_API PPRTError pprtSetDeviceErrorCallback(PPRTDevice device, PPRTErrorCallback callback, void* user);
 
 /* ---- device ---------------------------------------------------------------------------- */
 
-/* config: NULL or "key=value,..." with keys device (an index or a substring of the OpenCL device
- * name; default: $PPRT_DEVICE, else the first PoCL CPU device), threads (Embree ray threads;
- * 0 = all cores), verbose (0/1), cache (folder of built OpenCL program binaries, "off" for none;
- * default $PPRT_CACHE_DIR, else $XDG_CACHE_HOME/pprt, else ~/.cache/pprt). The program is built in
- * the background from creation on: from the cached binary in ~3 ms, else from source (~40 ms with a
- * warm PoCL cache, ~1 s cold), after which its binary is cached. */
-PPRT_API PPRTError pprtNewDevice(const char* config, PPRTDevice* device);
+/* A new device, not committed: set its options, then pprtCommitDevice. Options:
+ *   string device: an index or a substring of the OpenCL device or platform name, or "cpu"/"gpu"
+ *     (default $PPRT_DEVICE, else the first PoCL CPU device; ignored for pprtNewDeviceFromCLQueue);
+ *   int threads: Embree ray threads, 0..1024, 0 = all cores (default 0);
+ *   bool verbose: log to stderr (default 0; also settable as an int);
+ *   string cache: folder of built OpenCL program binaries, "off" for none (default
+ *     $PPRT_CACHE_DIR, else $XDG_CACHE_HOME/pprt, else ~/.cache/pprt). A folder set here must be
+ *     creatable at commit (else PPRT_ERROR_IO); the default one is used if it can be.
+ * An unknown name is INVALID_ARGUMENT naming it. As in OIDN, options are fixed at commit: setting
+ * one afterwards is INVALID_OPERATION (make a new device instead). Getters return the values as
+ * set (the defaults before any set). */
+PPRT_API PPRTError pprtNewDevice(PPRTDevice* device);
 /* Shares a caller's queue (retained), e.g. pyopencl's queue.int_ptr. */
-PPRT_API PPRTError pprtNewDeviceFromCLQueue(struct _cl_command_queue* queue, const char* config,
-                                            PPRTDevice* device);
+PPRT_API PPRTError pprtNewDeviceFromCLQueue(struct _cl_command_queue* queue, PPRTDevice* device);
+PPRT_API PPRTError pprtSetDeviceInt(PPRTDevice device, const char* name, int64_t value);
+PPRT_API PPRTError pprtSetDeviceBool(PPRTDevice device, const char* name, int value);
+PPRT_API PPRTError pprtSetDeviceString(PPRTDevice device, const char* name, const char* value);
+PPRT_API PPRTError pprtGetDeviceInt(PPRTDevice device, const char* name, int64_t* value);
+PPRT_API PPRTError pprtGetDeviceBool(PPRTDevice device, const char* name, int* value);
+/* The options "device" and "cache", and read-only values of a committed device: "name" (OpenCL
+ * device name), "platform", "version", "program" (waits for the build: "binary cache" or "source"). */
+PPRT_API PPRTError pprtGetDeviceString(PPRTDevice device, const char* name, const char** value);
+/* Validates the options and opens the device: no OpenCL device matching "device" is
+ * UNSUPPORTED_DEVICE with the list of devices, a bad value INVALID_ARGUMENT naming the option, a
+ * cache folder that cannot be created IO. The OpenCL program build starts in the background here.
+ * Using a device before its commit (a new scene, environment or transport, or a read-only value)
+ * is INVALID_OPERATION "device not committed (call pprtCommitDevice)". A second commit does nothing. */
+PPRT_API PPRTError pprtCommitDevice(PPRTDevice device);
 PPRT_API PPRTError pprtRetainDevice(PPRTDevice device);
 PPRT_API PPRTError pprtReleaseDevice(PPRTDevice device);
-/* name: "name" (OpenCL device name), "platform", "version", "program" (waits for the build:
- * "binary cache" or "source"). */
-PPRT_API PPRTError pprtGetDeviceString(PPRTDevice device, const char* name, const char** value);
-/* The device's queue, not retained: valid while the device lives. */
+/* The committed device's queue, not retained: valid while the device lives. */
 PPRT_API PPRTError pprtGetDeviceCLQueue(PPRTDevice device, struct _cl_command_queue** queue);
 
 /* ---- scene ----------------------------------------------------------------------------- */
@@ -103,7 +139,8 @@ PPRT_API PPRTError pprtNewSceneFromArrays(PPRTDevice device, const float* positi
                                           const float* normals, PPRTScene* scene);
 PPRT_API PPRTError pprtRetainScene(PPRTScene scene);
 PPRT_API PPRTError pprtReleaseScene(PPRTScene scene);
-/* One albedo for every vertex (default 0.8 grey). Each component in [0, 1]. */
+/* One albedo for every vertex (default 0.8 grey). Each component in [0, 1]. Safe while a bake of
+ * this scene runs: that bake keeps the albedo it started with. */
 PPRT_API PPRTError pprtSetSceneAlbedo(PPRTScene scene, float r, float g, float b);
 /* Per-vertex albedo: 3*vertices floats in [0, 1]. */
 PPRT_API PPRTError pprtSetSceneVertexAlbedo(PPRTScene scene, const float* rgb);
@@ -145,9 +182,11 @@ PPRT_API PPRTError pprtReleaseBake(PPRTBake bake);
  *   threads (0): ray-tracing threads, 0 = the device's setting;
  *   resume (0): progressive with a checkpoint prefix: continue after the last completed level. */
 PPRT_API PPRTError pprtSetBakeInt(PPRTBake bake, const char* name, int64_t value);
+PPRT_API PPRTError pprtGetBakeInt(PPRTBake bake, const char* name, int64_t* value);
 /* Float options: threshold (1e-3): stop when a bounce adds less than this fraction of the energy;
  *   max_memory (0 = 80% of physical memory): bytes the bake may use. */
 PPRT_API PPRTError pprtSetBakeFloat(PPRTBake bake, const char* name, double value);
+PPRT_API PPRTError pprtGetBakeFloat(PPRTBake bake, const char* name, double* value);
 /* String options: checkpoint: prefix of per-level checkpoint files of a progressive bake (written
  *   atomically after each level is published, removed when the bake completes); with the integer
  *   option resume = 1 the bake continues after the newest intact checkpoint that matches the scene.
@@ -162,10 +201,16 @@ PPRT_API PPRTError pprtSetBakeFloat(PPRTBake bake, const char* name, double valu
  *       on closed, consistently wound meshes (a white furnace gives L everywhere); needs consistent
  *       winding. See docs/how-it-works.md, "Back faces". */
 PPRT_API PPRTError pprtSetBakeString(PPRTBake bake, const char* name, const char* value);
+PPRT_API PPRTError pprtGetBakeString(PPRTBake bake, const char* name, const char** value);
 PPRT_API PPRTError pprtSetBakeLevelCallback(PPRTBake bake, PPRTLevelCallback callback, void* user);
 PPRT_API PPRTError pprtSetBakeProgressCallback(PPRTBake bake, PPRTProgressCallback callback, void* user);
+/* Each setter checks its value alone (a value out of range is INVALID_ARGUMENT naming the option) and
+ * un-commits the bake; callbacks may be set at any time. Commit checks the options together and
+ * names what is wrong: overlap = 1, checkpoint or resume without progressive = 1; resume without a
+ * checkpoint prefix. */
 PPRT_API PPRTError pprtCommitBake(PPRTBake bake);
-/* Runs the bake; *transport receives the final level (one new reference). */
+/* Runs the bake; *transport receives the final level (one new reference). An uncommitted bake, or
+ * one whose options changed since its commit, is INVALID_OPERATION (saying which). */
 PPRT_API PPRTError pprtExecuteBake(PPRTBake bake, PPRTTransport* transport);
 /* Live counters of a running bake: rays traced so far in the level being traced, and the deepest IR
  * bounce reached so far in the level being shaded (of the cap). Safe to call from the progress
@@ -207,8 +252,9 @@ PPRT_API PPRTError pprtReleaseEnvironment(PPRTEnvironment env);
 PPRT_API PPRTError pprtSetEnvironmentString(PPRTEnvironment env, const char* name, const char* value);
 /* Float options: rotate (degrees about +Y), scale (radiance factor). */
 PPRT_API PPRTError pprtSetEnvironmentFloat(PPRTEnvironment env, const char* name, double value);
+PPRT_API PPRTError pprtGetEnvironmentFloat(PPRTEnvironment env, const char* name, double* value);
 PPRT_API PPRTError pprtCommitEnvironment(PPRTEnvironment env);
-/* name: "layout" (the layout used), "path". */
+/* name: "layout" (the option as set), "layout_used" (the layout found at commit), "path" (the spec). */
 PPRT_API PPRTError pprtGetEnvironmentString(PPRTEnvironment env, const char* name, const char** value);
 /* Mean radiance over each level-r cell: 3*cells floats, [cell][rgb]. */
 PPRT_API PPRTError pprtProjectEnvironment(PPRTEnvironment env, int level, float* rgb, size_t count);
@@ -233,7 +279,7 @@ PPRT_API PPRTError pprtSaveRadiancePLY(PPRTTransport transport, const float* rgb
 /* ---- render (images) ------------------------------------------------------------------- */
 /* Pictures of relit transports and of environments. Images are row 0 at the top, 3 values per
  * pixel: float linear RGB, or uint8_t sRGB after pprtToneMapImage. Sizes: 1..16384 a side, at most
- * 2^28 pixels. Calls without a device report errors on the NULL device's message. */
+ * 2^28 pixels. Calls without a device report errors on the NULL device (pprtGetDeviceError). */
 
 /* The bake's JSON report stored with the transport (as pprtGetBakeReport; "" when the file has none,
  * e.g. the per-level files of a progressive bake). levels[].cells, levels[].published_ms. Valid while

@@ -2,9 +2,11 @@
 // boundary; errors become a PPRTError plus a per-thread message (and the device's error callback).
 #include <algorithm>
 #include <cmath>
+#include <cstdlib>
 #include <cstring>
+#include <filesystem>
 #include <map>
-#include <sstream>
+#include <thread>
 
 #include "api/handles.h"
 #include "io/pprt_file.h"
@@ -17,11 +19,32 @@ using namespace pprt;
 
 namespace {
 
-thread_local std::map<const void*, std::string> tlsMessages;
+// Errors of calls without a valid device (pprtGetDeviceError(NULL, ...)): this thread's own.
+thread_local PPRTPendingError tlsNoDeviceError;
 
-void setMessage(PPRTDevice device, PPRTError code, const std::string& message) {
-  tlsMessages[device] = message;
-  if (device && device->errorCallback) device->errorCallback(device->errorUser, code, message.c_str());
+// Keeps the first error since the last query (OIDN's rule) and calls the device's callback,
+// outside the device's lock so the callback may call back into the library.
+void setMessage(PPRTDevice device, PPRTError code, const std::string& message) noexcept {
+  PPRTErrorCallback callback = nullptr;
+  void* user = nullptr;
+  try {
+    if (device) {
+      std::lock_guard<std::mutex> g(device->lock);
+      PPRTPendingError& e = device->errors[std::this_thread::get_id()];
+      if (e.code == PPRT_ERROR_NONE) {
+        e.code = code;
+        e.message = message;
+      }
+      callback = device->errorCallback;
+      user = device->errorUser;
+    } else if (tlsNoDeviceError.code == PPRT_ERROR_NONE) {
+      tlsNoDeviceError.code = code;
+      tlsNoDeviceError.message = message;
+    }
+    if (callback) callback(user, code, message.c_str());
+  } catch (...) {
+    // Out of memory while recording an error: the code is still returned.
+  }
 }
 
 template <typename T>
@@ -33,21 +56,11 @@ void releaseHandle(T* h) {
   if (h->refs.fetch_sub(1) == 1) delete h;
 }
 
-std::map<std::string, std::string> parseConfig(const char* config) {
-  std::map<std::string, std::string> out;
-  if (!config) return out;
-  std::stringstream ss(config);
-  std::string item;
-  static const char* known[] = {"device", "threads", "verbose", "cache"};
-  while (std::getline(ss, item, ',')) {
-    if (item.empty()) continue;
-    size_t eq = item.find('=');
-    std::string key = item.substr(0, eq), value = eq == std::string::npos ? "1" : item.substr(eq + 1);
-    if (std::find(std::begin(known), std::end(known), key) == std::end(known))
-      fail(PPRT_ERROR_INVALID_ARGUMENT, "unknown device option '" + key + "' (known: device, threads, verbose)");
-    out[key] = value;
-  }
-  return out;
+// Throws unless the device was committed: every use but options, errors and retain/release.
+pprt::ClDevice& committedDevice(PPRTDevice device) {
+  if (!device->committed.load(std::memory_order_acquire))
+    fail(PPRT_ERROR_INVALID_OPERATION, "device not committed (call pprtCommitDevice)");
+  return *device->device;
 }
 
 #define PPRT_CHECK_NULL(ptr, what) \
@@ -97,13 +110,19 @@ PPRTTransport wrapTransport(PPRTDevice device, std::shared_ptr<Transport> t) {
   return h;
 }
 
-const EnvironmentMap& committedMap(PPRTEnvironment env) {
+// The committed map, shared: a commit on another thread swaps in a new one without touching it.
+std::shared_ptr<const EnvironmentMap> committedMap(PPRTEnvironment env) {
+  std::lock_guard<std::mutex> g(env->lock);
   if (!env->committed || !env->map) fail(PPRT_ERROR_INVALID_OPERATION, "environment used before pprtCommitEnvironment");
-  return *env->map;
+  return env->map;
 }
 
 }  // namespace
 
+PPRTDeviceImpl::~PPRTDeviceImpl() {
+  device.reset();
+  if (sharedQueue) clReleaseCommandQueue(sharedQueue);
+}
 PPRTSceneImpl::~PPRTSceneImpl() {
   if (device) releaseHandle(device);
 }
@@ -139,14 +158,31 @@ const char* pprtGetErrorString(PPRTError code) {
   return "PPRT_ERROR_(unknown code)";
 }
 
-const char* pprtGetLastErrorMessage(PPRTDevice device) {
-  auto it = tlsMessages.find(device);
-  return it == tlsMessages.end() ? nullptr : it->second.c_str();
+PPRTError pprtGetDeviceError(PPRTDevice device, const char** message) {
+  // Never fails itself (it is how failures are read): a NULL message pointer is allowed.
+  try {
+    PPRTPendingError* e = &tlsNoDeviceError;
+    std::unique_lock<std::mutex> g;
+    if (device) {
+      g = std::unique_lock<std::mutex>(device->lock);
+      e = &device->errors[std::this_thread::get_id()];
+    }
+    const PPRTError code = e->code;
+    e->returned.swap(e->message);
+    e->message.clear();
+    e->code = PPRT_ERROR_NONE;
+    if (message) *message = code == PPRT_ERROR_NONE ? nullptr : e->returned.c_str();
+    return code;
+  } catch (...) {
+    if (message) *message = "out of memory";
+    return PPRT_ERROR_OUT_OF_MEMORY;
+  }
 }
 
 PPRTError pprtSetDeviceErrorCallback(PPRTDevice device, PPRTErrorCallback callback, void* user) {
-  PPRT_TRY(nullptr)
+  PPRT_TRY(device)
   PPRT_CHECK_NULL(device, "device");
+  std::lock_guard<std::mutex> g(device->lock);
   device->errorCallback = callback;
   device->errorUser = user;
   PPRT_CATCH
@@ -154,34 +190,151 @@ PPRTError pprtSetDeviceErrorCallback(PPRTDevice device, PPRTErrorCallback callba
 
 // ---- device --------------------------------------------------------------------------------
 
-PPRTError pprtNewDevice(const char* config, PPRTDevice* device) {
+namespace {
+
+PPRTDevice newDeviceImpl(struct _cl_command_queue* queue) {
+  auto* h = new PPRTDeviceImpl;
+  // Today's environment defaults, visible to the getters before commit.
+  const char* envDev = std::getenv("PPRT_DEVICE");
+  h->optDevice = envDev ? envDev : "";
+  const char* env = std::getenv("PPRT_CACHE_DIR");
+  const char* xdg = std::getenv("XDG_CACHE_HOME");
+  const char* home = std::getenv("HOME");
+  h->optCache = env ? env : xdg && *xdg ? std::string(xdg) + "/pprt" : home && *home ? std::string(home) + "/.cache/pprt" : "";
+  if (queue) {
+    cl_int s = clRetainCommandQueue(queue);
+    if (s != CL_SUCCESS) {
+      delete h;
+      checkCL(s, "clRetainCommandQueue");
+    }
+    h->sharedQueue = queue;
+  }
+  return h;
+}
+
+const char* const kDeviceOptions = "device, threads, verbose, cache; read-only: name, platform, version, program";
+
+// Options can only be set before commit (OIDN's rule for devices): the OpenCL context, queue,
+// Embree device and program build are made from them once.
+void checkSettable(PPRTDevice device, const std::string& name) {
+  if (device->committed.load(std::memory_order_acquire))
+    fail(PPRT_ERROR_INVALID_OPERATION, "device option '" + name + "' set after pprtCommitDevice (options are fixed at commit)");
+}
+
+[[noreturn]] void unknownDeviceOption(const std::string& name, const char* kind) {
+  if (name == "name" || name == "platform" || name == "version" || name == "program")
+    fail(PPRT_ERROR_INVALID_ARGUMENT, "device value '" + name + "' is read-only");
+  fail(PPRT_ERROR_INVALID_ARGUMENT, std::string("unknown ") + kind + " device option '" + name + "' (known: " + kDeviceOptions + ")");
+}
+
+}  // namespace
+
+PPRTError pprtNewDevice(PPRTDevice* device) {
   PPRT_TRY(nullptr)
   PPRT_CHECK_NULL(device, "device (out)");
-  auto cfg = parseConfig(config);
-  auto* h = new PPRTDeviceImpl;
-  try {
-    h->device = std::make_shared<ClDevice>(cfg, nullptr);
-  } catch (...) {
-    delete h;
-    throw;
-  }
-  *device = h;
+  *device = newDeviceImpl(nullptr);
   PPRT_CATCH
 }
 
-PPRTError pprtNewDeviceFromCLQueue(struct _cl_command_queue* queue, const char* config, PPRTDevice* device) {
+PPRTError pprtNewDeviceFromCLQueue(struct _cl_command_queue* queue, PPRTDevice* device) {
   PPRT_TRY(nullptr)
   PPRT_CHECK_NULL(queue, "queue");
   PPRT_CHECK_NULL(device, "device (out)");
-  auto cfg = parseConfig(config);
-  auto* h = new PPRTDeviceImpl;
-  try {
-    h->device = std::make_shared<ClDevice>(cfg, queue);
-  } catch (...) {
-    delete h;
-    throw;
+  *device = newDeviceImpl(queue);
+  PPRT_CATCH
+}
+
+PPRTError pprtSetDeviceInt(PPRTDevice device, const char* name, int64_t value) {
+  PPRT_TRY(device)
+  PPRT_CHECK_NULL(device, "device");
+  PPRT_CHECK_NULL(name, "name");
+  std::string n = name;
+  std::lock_guard<std::mutex> g(device->lock);
+  checkSettable(device, n);
+  if (n == "threads") device->optThreads = value;
+  else if (n == "verbose") device->optVerbose = value != 0;
+  else unknownDeviceOption(n, "integer");
+  PPRT_CATCH
+}
+
+PPRTError pprtSetDeviceBool(PPRTDevice device, const char* name, int value) {
+  PPRT_TRY(device)
+  PPRT_CHECK_NULL(device, "device");
+  PPRT_CHECK_NULL(name, "name");
+  std::string n = name;
+  std::lock_guard<std::mutex> g(device->lock);
+  checkSettable(device, n);
+  if (n == "verbose") device->optVerbose = value != 0;
+  else unknownDeviceOption(n, "boolean");
+  PPRT_CATCH
+}
+
+PPRTError pprtSetDeviceString(PPRTDevice device, const char* name, const char* value) {
+  PPRT_TRY(device)
+  PPRT_CHECK_NULL(device, "device");
+  PPRT_CHECK_NULL(name, "name");
+  PPRT_CHECK_NULL(value, "value");
+  std::string n = name;
+  std::lock_guard<std::mutex> g(device->lock);
+  checkSettable(device, n);
+  if (n == "device") device->optDevice = value;
+  else if (n == "cache") {
+    device->optCache = value;
+    device->optCacheSet = true;
+  } else unknownDeviceOption(n, "string");
+  PPRT_CATCH
+}
+
+PPRTError pprtGetDeviceInt(PPRTDevice device, const char* name, int64_t* value) {
+  PPRT_TRY(device)
+  PPRT_CHECK_NULL(device, "device");
+  PPRT_CHECK_NULL(name, "name");
+  PPRT_CHECK_NULL(value, "value (out)");
+  std::string n = name;
+  std::lock_guard<std::mutex> g(device->lock);
+  if (n == "threads") *value = device->optThreads;
+  else if (n == "verbose") *value = device->optVerbose ? 1 : 0;
+  else unknownDeviceOption(n, "integer");
+  PPRT_CATCH
+}
+
+PPRTError pprtGetDeviceBool(PPRTDevice device, const char* name, int* value) {
+  PPRT_TRY(device)
+  PPRT_CHECK_NULL(device, "device");
+  PPRT_CHECK_NULL(name, "name");
+  PPRT_CHECK_NULL(value, "value (out)");
+  std::string n = name;
+  std::lock_guard<std::mutex> g(device->lock);
+  if (n == "verbose") *value = device->optVerbose ? 1 : 0;
+  else unknownDeviceOption(n, "boolean");
+  PPRT_CATCH
+}
+
+PPRTError pprtCommitDevice(PPRTDevice device) {
+  PPRT_TRY(device)
+  PPRT_CHECK_NULL(device, "device");
+  std::lock_guard<std::mutex> g(device->lock);
+  if (device->committed.load(std::memory_order_acquire)) return PPRT_ERROR_NONE;  // nothing can have changed
+  if (device->optThreads < 0 || device->optThreads > 1024)
+    fail(PPRT_ERROR_INVALID_ARGUMENT, "device option 'threads' must be in 0..1024 (0 = all cores), got " +
+                                          std::to_string(device->optThreads));
+  std::string cache = device->optCache;
+  if (device->optCacheSet && cache != "off") {
+    if (cache.empty()) fail(PPRT_ERROR_INVALID_ARGUMENT, "device option 'cache' is empty (a folder, or \"off\")");
+    // An explicitly chosen cache must be usable; the default one stays best effort.
+    std::error_code ec;
+    std::filesystem::create_directories(cache, ec);
+    if (ec || !std::filesystem::is_directory(cache))
+      fail(PPRT_ERROR_IO, "device option 'cache': cannot create the folder '" + cache + "'" +
+                              (ec ? ": " + ec.message() : std::string(": not a folder")));
   }
-  *device = h;
+  std::map<std::string, std::string> cfg;
+  if (!device->optDevice.empty() && !device->sharedQueue) cfg["device"] = device->optDevice;
+  cfg["threads"] = std::to_string(device->optThreads);
+  cfg["verbose"] = device->optVerbose ? "1" : "0";
+  cfg["cache"] = cache.empty() ? "off" : cache;
+  device->device = std::make_shared<ClDevice>(cfg, device->sharedQueue);  // starts the program build
+  device->committed.store(true, std::memory_order_release);
   PPRT_CATCH
 }
 
@@ -205,13 +358,18 @@ PPRTError pprtGetDeviceString(PPRTDevice device, const char* name, const char** 
   PPRT_CHECK_NULL(name, "name");
   PPRT_CHECK_NULL(value, "value (out)");
   std::string n = name;
-  if (n == "name") *value = device->device->name().c_str();
-  else if (n == "platform") *value = device->device->platformName().c_str();
-  else if (n == "version") *value = device->device->version().c_str();
+  if (n == "device" || n == "cache") {
+    std::lock_guard<std::mutex> g(device->lock);
+    *value = n == "device" ? device->optDevice.c_str() : device->optCache.c_str();
+  } else if (n == "name") *value = committedDevice(device).name().c_str();
+  else if (n == "platform") *value = committedDevice(device).platformName().c_str();
+  else if (n == "version") *value = committedDevice(device).version().c_str();
   else if (n == "program") {
-    device->programOrigin = device->device->programOrigin();
+    std::string origin = committedDevice(device).programOrigin();  // waits for the build, unlocked
+    std::lock_guard<std::mutex> g(device->lock);
+    if (device->programOrigin.empty()) device->programOrigin = origin;  // fixed once built: pointers stay valid
     *value = device->programOrigin.c_str();
-  } else fail(PPRT_ERROR_INVALID_ARGUMENT, "unknown device string '" + n + "' (known: name, platform, version, program)");
+  } else unknownDeviceOption(n, "string");
   PPRT_CATCH
 }
 
@@ -219,13 +377,14 @@ PPRTError pprtGetDeviceCLQueue(PPRTDevice device, struct _cl_command_queue** que
   PPRT_TRY(device)
   PPRT_CHECK_NULL(device, "device");
   PPRT_CHECK_NULL(queue, "queue (out)");
-  *queue = device->device->queue();
+  *queue = committedDevice(device).queue();
   PPRT_CATCH
 }
 
 // ---- scene ---------------------------------------------------------------------------------
 
 static PPRTScene wrapScene(PPRTDevice device, SceneData&& data) {
+  committedDevice(device);
   auto* h = new PPRTSceneImpl;
   h->device = device;
   retainHandle(device);
@@ -238,6 +397,7 @@ PPRTError pprtNewSceneFromFile(PPRTDevice device, const char* path, PPRTScene* s
   PPRT_CHECK_NULL(device, "device");
   PPRT_CHECK_NULL(path, "path");
   PPRT_CHECK_NULL(scene, "scene (out)");
+  committedDevice(device);
   *scene = wrapScene(device, loadScene(path));
   PPRT_CATCH
 }
@@ -250,6 +410,7 @@ PPRTError pprtNewSceneFromArrays(PPRTDevice device, const float* positions, size
   PPRT_CHECK_NULL(positions, "positions");
   PPRT_CHECK_NULL(triangles, "triangles");
   PPRT_CHECK_NULL(scene, "scene (out)");
+  committedDevice(device);
   *scene = wrapScene(device, sceneFromArrays(positions, numVertices, triangles, numTriangles, normals));
   PPRT_CATCH
 }
@@ -279,13 +440,17 @@ PPRTError pprtSetSceneAlbedo(PPRTScene scene, float r, float g, float b) {
   checkAlbedo(r, "albedo red");
   checkAlbedo(g, "albedo green");
   checkAlbedo(b, "albedo blue");
-  auto copy = std::make_shared<SceneData>(*scene->scene);  // scenes in use by a bake stay unchanged
+  // A new immutable copy swapped in under the scene's lock: a bake running on another thread keeps
+  // the snapshot it took at its start. The lock is held across copy and swap so that two
+  // concurrent setters cannot lose one another's change.
+  std::lock_guard<std::mutex> guard(scene->lock);
+  auto copy = std::make_shared<SceneData>(*scene->scene);
   for (size_t i = 0; i < copy->vertexCount(); ++i) {
     copy->albedo[3 * i] = r;
     copy->albedo[3 * i + 1] = g;
     copy->albedo[3 * i + 2] = b;
   }
-  scene->scene = copy;
+  scene->scene = std::move(copy);
   PPRT_CATCH
 }
 
@@ -293,12 +458,13 @@ PPRTError pprtSetSceneVertexAlbedo(PPRTScene scene, const float* rgb) {
   PPRT_TRY(deviceOf(scene))
   PPRT_CHECK_NULL(scene, "scene");
   PPRT_CHECK_NULL(rgb, "rgb");
+  std::lock_guard<std::mutex> g(scene->lock);  // as pprtSetSceneAlbedo
   auto copy = std::make_shared<SceneData>(*scene->scene);
   for (size_t i = 0; i < copy->albedo.size(); ++i) {
     checkAlbedo(rgb[i], "vertex albedo");
     copy->albedo[i] = rgb[i];
   }
-  scene->scene = copy;
+  scene->scene = std::move(copy);
   PPRT_CATCH
 }
 
@@ -307,7 +473,8 @@ PPRTError pprtGetSceneInt(PPRTScene scene, const char* name, int64_t* value) {
   PPRT_CHECK_NULL(scene, "scene");
   PPRT_CHECK_NULL(name, "name");
   PPRT_CHECK_NULL(value, "value (out)");
-  const SceneData& s = *scene->scene;
+  const auto snap = scene->snapshot();
+  const SceneData& s = *snap;
   std::string n = name;
   if (n == "vertices") *value = int64_t(s.vertexCount());
   else if (n == "triangles") *value = int64_t(s.triangleCount());
@@ -323,7 +490,8 @@ PPRTError pprtGetSceneFloats(PPRTScene scene, const char* name, float* values, s
   PPRT_TRY(deviceOf(scene))
   PPRT_CHECK_NULL(scene, "scene");
   PPRT_CHECK_NULL(name, "name");
-  const SceneData& s = *scene->scene;
+  const auto snap = scene->snapshot();
+  const SceneData& s = *snap;
   std::string n = name;
   if (n == "positions") copyOut(s.positions, values, count, "positions");
   else if (n == "normals") copyOut(s.normals, values, count, "normals");
@@ -363,10 +531,11 @@ PPRTError pprtSetBakeInt(PPRTBake bake, const char* name, int64_t value) {
   PPRT_TRY(deviceOf(bake))
   PPRT_CHECK_NULL(bake, "bake");
   PPRT_CHECK_NULL(name, "name");
+  std::lock_guard<std::mutex> g(bake->lock);
   BakeOptions& o = bake->options;
   std::string n = name;
   auto boolean = [&](bool& dst) {
-    if (value != 0 && value != 1) fail(PPRT_ERROR_INVALID_ARGUMENT, "bake option '" + n + "' takes 0 or 1");
+    if (value != 0 && value != 1) fail(PPRT_ERROR_INVALID_ARGUMENT, "bake option '" + n + "' takes 0 or 1, got " + std::to_string(value));
     dst = value != 0;
   };
   if (n == "level") {
@@ -374,14 +543,14 @@ PPRTError pprtSetBakeInt(PPRTBake bake, const char* name, int64_t value) {
       fail(PPRT_ERROR_INVALID_ARGUMENT, "level must be in 0.." + std::to_string(kMaxLevel) + ", got " + std::to_string(value));
     o.level = int(value);
   } else if (n == "bounces") {
-    if (value < 0 || value > 1000) fail(PPRT_ERROR_INVALID_ARGUMENT, "bounces must be in 0..1000");
+    if (value < 0 || value > 1000) fail(PPRT_ERROR_INVALID_ARGUMENT, "bounces must be in 0..1000, got " + std::to_string(value));
     o.bounces = int(value);
   } else if (n == "threads") {
-    if (value < 0 || value > 1024) fail(PPRT_ERROR_INVALID_ARGUMENT, "threads must be in 0..1024");
+    if (value < 0 || value > 1024) fail(PPRT_ERROR_INVALID_ARGUMENT, "threads must be in 0..1024, got " + std::to_string(value));
     o.threads = int(value);
   } else if (n == "progressive") boolean(o.progressive);
   else if (n == "overlap") {
-    if (value < -1 || value > 1) fail(PPRT_ERROR_INVALID_ARGUMENT, "overlap must be -1 (auto), 0 or 1");
+    if (value < -1 || value > 1) fail(PPRT_ERROR_INVALID_ARGUMENT, "overlap must be -1 (auto), 0 or 1, got " + std::to_string(value));
     o.overlap = int(value);
   }
   else if (n == "skip_horizon") boolean(o.skipHorizon);
@@ -398,16 +567,58 @@ PPRTError pprtSetBakeInt(PPRTBake bake, const char* name, int64_t value) {
   PPRT_CATCH
 }
 
+PPRTError pprtGetBakeInt(PPRTBake bake, const char* name, int64_t* value) {
+  PPRT_TRY(deviceOf(bake))
+  PPRT_CHECK_NULL(bake, "bake");
+  PPRT_CHECK_NULL(name, "name");
+  PPRT_CHECK_NULL(value, "value (out)");
+  std::lock_guard<std::mutex> g(bake->lock);
+  const BakeOptions& o = bake->options;
+  std::string n = name;
+  if (n == "level") *value = o.level;
+  else if (n == "bounces") *value = o.bounces;
+  else if (n == "threads") *value = o.threads;
+  else if (n == "progressive") *value = o.progressive;
+  else if (n == "overlap") *value = o.overlap;
+  else if (n == "skip_horizon") *value = o.skipHorizon;
+  else if (n == "skip_grey") *value = o.skipGrey;
+  else if (n == "skip_unoccluded") *value = o.skipUnoccluded;
+  else if (n == "adaptive") *value = o.adaptive;
+  else if (n == "reuse_rays") *value = o.reuseRays;
+  else if (n == "resume") *value = o.resume;
+  else
+    fail(PPRT_ERROR_INVALID_ARGUMENT, "unknown bake option '" + n +
+                                          "' (known: level, bounces, threads, progressive, overlap, skip_horizon, "
+                                          "skip_grey, skip_unoccluded, adaptive, reuse_rays, resume)");
+  PPRT_CATCH
+}
+
 PPRTError pprtSetBakeFloat(PPRTBake bake, const char* name, double value) {
   PPRT_TRY(deviceOf(bake))
   PPRT_CHECK_NULL(bake, "bake");
   PPRT_CHECK_NULL(name, "name");
   std::string n = name;
-  if (!std::isfinite(value) || value < 0) fail(PPRT_ERROR_INVALID_ARGUMENT, "bake option '" + n + "' must be finite and >= 0");
+  if (n != "threshold" && n != "max_memory")
+    fail(PPRT_ERROR_INVALID_ARGUMENT, "unknown bake float option '" + n + "' (known: threshold, max_memory)");
+  if (!std::isfinite(value) || value < 0)
+    fail(PPRT_ERROR_INVALID_ARGUMENT, "bake option '" + n + "' must be finite and >= 0, got " + std::to_string(value));
+  std::lock_guard<std::mutex> g(bake->lock);
   if (n == "threshold") bake->options.threshold = value;
-  else if (n == "max_memory") bake->options.maxMemory = value;
-  else fail(PPRT_ERROR_INVALID_ARGUMENT, "unknown bake option '" + n + "' (known: threshold, max_memory)");
+  else bake->options.maxMemory = value;
   bake->committed = false;
+  PPRT_CATCH
+}
+
+PPRTError pprtGetBakeFloat(PPRTBake bake, const char* name, double* value) {
+  PPRT_TRY(deviceOf(bake))
+  PPRT_CHECK_NULL(bake, "bake");
+  PPRT_CHECK_NULL(name, "name");
+  PPRT_CHECK_NULL(value, "value (out)");
+  std::string n = name;
+  std::lock_guard<std::mutex> g(bake->lock);
+  if (n == "threshold") *value = bake->options.threshold;
+  else if (n == "max_memory") *value = bake->options.maxMemory;
+  else fail(PPRT_ERROR_INVALID_ARGUMENT, "unknown bake float option '" + n + "' (known: threshold, max_memory)");
   PPRT_CATCH
 }
 
@@ -417,6 +628,7 @@ PPRTError pprtSetBakeString(PPRTBake bake, const char* name, const char* value) 
   PPRT_CHECK_NULL(name, "name");
   PPRT_CHECK_NULL(value, "value");
   std::string n = name;
+  std::lock_guard<std::mutex> g(bake->lock);
   if (n == "checkpoint") bake->options.checkpoint = value;
   else if (n == "back_faces") {
     if (!parseBackFaceRule(value, &bake->options.backFaces))
@@ -427,9 +639,23 @@ PPRTError pprtSetBakeString(PPRTBake bake, const char* name, const char* value) 
   PPRT_CATCH
 }
 
+PPRTError pprtGetBakeString(PPRTBake bake, const char* name, const char** value) {
+  PPRT_TRY(deviceOf(bake))
+  PPRT_CHECK_NULL(bake, "bake");
+  PPRT_CHECK_NULL(name, "name");
+  PPRT_CHECK_NULL(value, "value (out)");
+  std::string n = name;
+  std::lock_guard<std::mutex> g(bake->lock);
+  if (n == "checkpoint") *value = bake->options.checkpoint.c_str();
+  else if (n == "back_faces") *value = backFaceRuleName(bake->options.backFaces);
+  else fail(PPRT_ERROR_INVALID_ARGUMENT, "unknown bake string option '" + n + "' (known: checkpoint, back_faces)");
+  PPRT_CATCH
+}
+
 PPRTError pprtSetBakeLevelCallback(PPRTBake bake, PPRTLevelCallback callback, void* user) {
   PPRT_TRY(deviceOf(bake))
   PPRT_CHECK_NULL(bake, "bake");
+  std::lock_guard<std::mutex> g(bake->lock);
   bake->levelCallback = callback;
   bake->levelUser = user;
   PPRT_CATCH
@@ -438,15 +664,37 @@ PPRTError pprtSetBakeLevelCallback(PPRTBake bake, PPRTLevelCallback callback, vo
 PPRTError pprtSetBakeProgressCallback(PPRTBake bake, PPRTProgressCallback callback, void* user) {
   PPRT_TRY(deviceOf(bake))
   PPRT_CHECK_NULL(bake, "bake");
+  std::lock_guard<std::mutex> g(bake->lock);
   bake->progressCallback = callback;
   bake->progressUser = user;
   PPRT_CATCH
 }
 
+// What runBake would reject or silently ignore, named (the setters check each value alone).
+static void validateBakeOptions(const BakeOptions& o) {
+  if (o.level < 0 || o.level > kMaxLevel)
+    fail(PPRT_ERROR_INVALID_ARGUMENT, "level must be in 0.." + std::to_string(kMaxLevel) + ", got " + std::to_string(o.level));
+  if (!o.progressive) {
+    if (o.overlap == 1)
+      fail(PPRT_ERROR_INVALID_ARGUMENT, "overlap = 1 needs progressive = 1 (it traces level r+1 while level r is shaded)");
+    if (!o.checkpoint.empty())
+      fail(PPRT_ERROR_INVALID_ARGUMENT, "checkpoint needs progressive = 1 (checkpoints are written per published level)");
+    if (o.resume) fail(PPRT_ERROR_INVALID_ARGUMENT, "resume needs progressive = 1 and a checkpoint prefix");
+  }
+  if (o.resume && o.checkpoint.empty())
+    fail(PPRT_ERROR_INVALID_ARGUMENT, "resume = 1 needs the string option checkpoint (the prefix to resume from)");
+  if (!(o.maxMemory >= 0)) fail(PPRT_ERROR_INVALID_ARGUMENT, "max_memory must be >= 0 (0 = 80% of physical memory)");
+  if (!(o.threshold >= 0)) fail(PPRT_ERROR_INVALID_ARGUMENT, "threshold must be >= 0");
+}
+
 PPRTError pprtCommitBake(PPRTBake bake) {
   PPRT_TRY(deviceOf(bake))
   PPRT_CHECK_NULL(bake, "bake");
+  std::lock_guard<std::mutex> g(bake->lock);
+  bake->committed = false;
+  validateBakeOptions(bake->options);
   bake->committed = true;
+  bake->everCommitted = true;
   PPRT_CATCH
 }
 
@@ -454,11 +702,45 @@ PPRTError pprtExecuteBake(PPRTBake bake, PPRTTransport* transport) {
   PPRT_TRY(deviceOf(bake))
   PPRT_CHECK_NULL(bake, "bake");
   PPRT_CHECK_NULL(transport, "transport (out)");
-  if (!bake->committed) fail(PPRT_ERROR_INVALID_OPERATION, "pprtExecuteBake before pprtCommitBake");
+  // A snapshot of everything the run reads, taken under the bake's lock: the options and callbacks
+  // as committed, the scene as it is now. The lock is not held while the bake runs, so callbacks
+  // and other threads may use the bake (an option change un-commits it for the next execute).
+  BakeOptions options;
+  PPRTLevelCallback levelCallback;
+  void* levelUser;
+  PPRTProgressCallback progressCallback;
+  void* progressUser;
+  {
+    std::lock_guard<std::mutex> g(bake->lock);
+    if (!bake->committed)
+      fail(PPRT_ERROR_INVALID_OPERATION, bake->everCommitted
+                                             ? "bake options changed since pprtCommitBake (commit again)"
+                                             : "bake not committed (call pprtCommitBake)");
+    if (bake->executing)
+      fail(PPRT_ERROR_INVALID_OPERATION, "bake already executing on another thread (one execute per bake at a time)");
+    bake->executing = true;
+    options = bake->options;
+    levelCallback = bake->levelCallback;
+    levelUser = bake->levelUser;
+    progressCallback = bake->progressCallback;
+    progressUser = bake->progressUser;
+  }
+  retainHandle(bake);  // a release on another thread, or in a callback, waits for the run
+  struct Finish {
+    PPRTBake b;
+    ~Finish() {
+      {
+        std::lock_guard<std::mutex> g(b->lock);
+        b->executing = false;
+      }
+      releaseHandle(b);
+    }
+  } finish{bake};
   PPRTDevice device = bake->scene->device;
+  const std::shared_ptr<const SceneData> scene = bake->scene->snapshot();
   BakeCallbacks cb;
-  if (bake->levelCallback) {
-    cb.onLevel = [bake, device](const std::shared_ptr<Transport>& t, const LevelReport& r) {
+  if (levelCallback) {
+    cb.onLevel = [levelCallback, levelUser, device](const std::shared_ptr<Transport>& t, const LevelReport& r) {
       PPRTLevelInfo info{};
       info.level = r.level;
       info.cells = int(r.cells);
@@ -470,22 +752,31 @@ PPRTError pprtExecuteBake(PPRTBake bake, PPRTTransport* transport) {
       info.dsMs = r.dsMs;
       info.irMs = r.irMs;
       PPRTTransport h = wrapTransport(device, t);
-      int keepGoing = bake->levelCallback(bake->levelUser, h, &info);
+      int keepGoing = 0;
+      try {
+        keepGoing = levelCallback(levelUser, h, &info);
+      } catch (...) {
+        releaseHandle(h);
+        throw;
+      }
       releaseHandle(h);
       return keepGoing != 0;
     };
   }
-  if (bake->progressCallback) {
-    cb.onProgress = [bake](int level, const char* stage, double done, double total) {
-      return bake->progressCallback(bake->progressUser, level, stage, done, total) != 0;
+  if (progressCallback) {
+    cb.onProgress = [progressCallback, progressUser](int level, const char* stage, double done, double total) {
+      return progressCallback(progressUser, level, stage, done, total) != 0;
     };
   }
   cb.live = &bake->live;
   bake->live.raysTraced = 0;
   bake->live.bounce = 0;
-  bake->live.bounceCap = bake->options.bounces;
-  BakeResult result = runBake(device->device, bake->scene->scene, bake->options, cb);
-  bake->report = result.reportJson;
+  bake->live.bounceCap = options.bounces;
+  BakeResult result = runBake(device->device, scene, options, cb);
+  {
+    std::lock_guard<std::mutex> g(bake->lock);
+    bake->report = result.reportJson;
+  }
   *transport = wrapTransport(device, result.transport);
   PPRT_CATCH
 }
@@ -504,6 +795,7 @@ PPRTError pprtGetBakeReport(PPRTBake bake, const char** json) {
   PPRT_TRY(deviceOf(bake))
   PPRT_CHECK_NULL(bake, "bake");
   PPRT_CHECK_NULL(json, "json (out)");
+  std::lock_guard<std::mutex> g(bake->lock);
   *json = bake->report.c_str();
   PPRT_CATCH
 }
@@ -576,6 +868,7 @@ PPRTError pprtLoadTransport(PPRTDevice device, const char* path, PPRTTransport* 
   PPRT_CHECK_NULL(device, "device");
   PPRT_CHECK_NULL(path, "path");
   PPRT_CHECK_NULL(transport, "transport (out)");
+  committedDevice(device);
   TransportFile f = readTransportFile(path);
   auto t = std::make_shared<Transport>(device->device, f.vertexCount, f.level, f.channels);
   t->bounces = f.bounces;
@@ -619,6 +912,7 @@ PPRTError pprtNewEnvironment(PPRTDevice device, const char* spec, PPRTEnvironmen
   PPRT_CHECK_NULL(device, "device");
   PPRT_CHECK_NULL(spec, "spec");
   PPRT_CHECK_NULL(env, "environment (out)");
+  committedDevice(device);
   auto* h = new PPRTEnvironmentImpl;
   h->device = device;
   retainHandle(device);
@@ -647,9 +941,10 @@ PPRTError pprtSetEnvironmentString(PPRTEnvironment env, const char* name, const 
   PPRT_CHECK_NULL(name, "name");
   PPRT_CHECK_NULL(value, "value");
   std::string n = name;
-  if (n != "layout") fail(PPRT_ERROR_INVALID_ARGUMENT, "unknown environment option '" + n + "' (known: layout)");
+  if (n != "layout") fail(PPRT_ERROR_INVALID_ARGUMENT, "unknown environment string option '" + n + "' (known: layout)");
   EnvLayout l;
   parseEnvLayout(value, &l);  // validates the name
+  std::lock_guard<std::mutex> g(env->lock);
   env->layout = value;
   env->committed = false;
   PPRT_CATCH
@@ -661,23 +956,50 @@ PPRTError pprtSetEnvironmentFloat(PPRTEnvironment env, const char* name, double 
   PPRT_CHECK_NULL(name, "name");
   std::string n = name;
   if (!std::isfinite(value)) fail(PPRT_ERROR_INVALID_ARGUMENT, "environment option '" + n + "' must be finite");
+  std::lock_guard<std::mutex> g(env->lock);
   if (n == "rotate") env->rotate = value;
   else if (n == "scale") {
     if (value < 0) fail(PPRT_ERROR_INVALID_ARGUMENT, "scale must be >= 0");
     env->scale = value;
-  } else fail(PPRT_ERROR_INVALID_ARGUMENT, "unknown environment option '" + n + "' (known: rotate, scale)");
+  } else fail(PPRT_ERROR_INVALID_ARGUMENT, "unknown environment float option '" + n + "' (known: rotate, scale)");
   env->committed = false;
+  PPRT_CATCH
+}
+
+PPRTError pprtGetEnvironmentFloat(PPRTEnvironment env, const char* name, double* value) {
+  PPRT_TRY(deviceOf(env))
+  PPRT_CHECK_NULL(env, "environment");
+  PPRT_CHECK_NULL(name, "name");
+  PPRT_CHECK_NULL(value, "value (out)");
+  std::string n = name;
+  std::lock_guard<std::mutex> g(env->lock);
+  if (n == "rotate") *value = env->rotate;
+  else if (n == "scale") *value = env->scale;
+  else fail(PPRT_ERROR_INVALID_ARGUMENT, "unknown environment float option '" + n + "' (known: rotate, scale)");
   PPRT_CATCH
 }
 
 PPRTError pprtCommitEnvironment(PPRTEnvironment env) {
   PPRT_TRY(deviceOf(env))
   PPRT_CHECK_NULL(env, "environment");
-  auto map = std::make_shared<EnvironmentMap>(loadEnvironment(env->spec, env->layout));
-  map->rotateDegrees = env->rotate;
-  map->scale = env->scale;
-  env->map = map;
-  env->layoutUsed = envLayoutName(map->layout);
+  std::string spec, layout;
+  double rotate, scale;
+  {
+    std::lock_guard<std::mutex> g(env->lock);
+    spec = env->spec;
+    layout = env->layout;
+    rotate = env->rotate;
+    scale = env->scale;
+  }
+  // Read without the lock (a file can take a while); published only if nothing changed meanwhile.
+  auto map = std::make_shared<EnvironmentMap>(loadEnvironment(spec, layout));
+  map->rotateDegrees = rotate;
+  map->scale = scale;
+  std::lock_guard<std::mutex> g(env->lock);
+  if (env->layout != layout || env->rotate != rotate || env->scale != scale)
+    fail(PPRT_ERROR_INVALID_OPERATION, "environment options changed during pprtCommitEnvironment (commit again)");
+  env->map = std::move(map);
+  env->layoutUsed = envLayoutName(env->map->layout);
   env->committed = true;
   PPRT_CATCH
 }
@@ -688,11 +1010,13 @@ PPRTError pprtGetEnvironmentString(PPRTEnvironment env, const char* name, const 
   PPRT_CHECK_NULL(name, "name");
   PPRT_CHECK_NULL(value, "value (out)");
   std::string n = name;
-  if (n == "layout") {
-    committedMap(env);
+  std::lock_guard<std::mutex> g(env->lock);
+  if (n == "layout") *value = env->layout.c_str();
+  else if (n == "layout_used") {
+    if (!env->committed) fail(PPRT_ERROR_INVALID_OPERATION, "environment used before pprtCommitEnvironment");
     *value = env->layoutUsed.c_str();
   } else if (n == "path") *value = env->spec.c_str();
-  else fail(PPRT_ERROR_INVALID_ARGUMENT, "unknown environment string '" + n + "' (known: layout, path)");
+  else fail(PPRT_ERROR_INVALID_ARGUMENT, "unknown environment string '" + n + "' (known: layout, layout_used, path)");
   PPRT_CATCH
 }
 
@@ -700,7 +1024,7 @@ PPRTError pprtProjectEnvironment(PPRTEnvironment env, int level, float* rgb, siz
   PPRT_TRY(deviceOf(env))
   PPRT_CHECK_NULL(env, "environment");
   if (level < 0 || level > kMaxLevel) fail(PPRT_ERROR_INVALID_ARGUMENT, "level must be in 0.." + std::to_string(kMaxLevel));
-  copyOut(projectEnvironment(committedMap(env), level), rgb, count, "environment projection");
+  copyOut(projectEnvironment(*committedMap(env), level), rgb, count, "environment projection");
   PPRT_CATCH
 }
 
@@ -716,7 +1040,7 @@ PPRTError pprtRelight(PPRTTransport transport, PPRTEnvironment env, float* rgb, 
   if (count != size_t(3) * t.vertices)
     fail(PPRT_ERROR_INVALID_ARGUMENT, "count is " + std::to_string(count) + ", expected 3 * vertices = " +
                                           std::to_string(size_t(3) * t.vertices));
-  std::vector<float> light = projectEnvironment(committedMap(env), int(t.level));
+  std::vector<float> light = projectEnvironment(*committedMap(env), int(t.level));
   std::vector<float> out = relightHost(t, light);
   std::memcpy(rgb, out.data(), out.size() * sizeof(float));
   PPRT_CATCH
@@ -832,10 +1156,12 @@ PPRTError pprtRenderImage(PPRTTransport transport, const float* vertexRgb, size_
     fail(PPRT_ERROR_INVALID_ARGUMENT, "count is " + std::to_string(count) + ", expected 3 * vertices = " +
                                           std::to_string(size_t(3) * t.vertices));
   const EnvironmentMap* bg = nullptr;
+  std::shared_ptr<const EnvironmentMap> bgMap;
   if (background) {
     if (background->device != transport->device)
       fail(PPRT_ERROR_INVALID_ARGUMENT, "environment and transport belong to different devices");
-    bg = &committedMap(background);
+    bgMap = committedMap(background);
+    bg = bgMap.get();
   }
   Camera c;
   c.position = Vec3(camera->position[0], camera->position[1], camera->position[2]);
@@ -856,7 +1182,7 @@ PPRTError pprtRenderEnvironmentImage(PPRTEnvironment env, int level, int width, 
   checkImageArgs(rgb, width, height, "rgb (out)");
   if (level > kMaxLevel) fail(PPRT_ERROR_INVALID_ARGUMENT, "level must be < 0 (the map) or in 0.." + std::to_string(kMaxLevel));
   std::vector<float> img(size_t(3) * width * height);
-  renderEnvironmentPreview(committedMap(env), level, width, height, img.data());
+  renderEnvironmentPreview(*committedMap(env), level, width, height, img.data());
   std::memcpy(rgb, img.data(), img.size() * sizeof(float));
   PPRT_CATCH
 }
@@ -917,7 +1243,8 @@ PPRTError pprtReferenceRadiance(PPRTScene scene, PPRTEnvironment env, int bounce
   PPRT_CHECK_NULL(env, "environment");
   PPRT_CHECK_NULL(rgb, "rgb (out)");
   if (env->device != scene->device) fail(PPRT_ERROR_INVALID_ARGUMENT, "environment and scene belong to different devices");
-  const SceneData& s = *scene->scene;
+  const auto snap = scene->snapshot();
+  const SceneData& s = *snap;
   if (count != size_t(3) * s.vertexCount())
     fail(PPRT_ERROR_INVALID_ARGUMENT, "count is " + std::to_string(count) + ", expected 3 * vertices = " +
                                           std::to_string(size_t(3) * s.vertexCount()));
@@ -927,7 +1254,8 @@ PPRTError pprtReferenceRadiance(PPRTScene scene, PPRTEnvironment env, int bounce
   if (sampling != PPRT_REFERENCE_SAMPLING_AUTO && sampling != PPRT_REFERENCE_SAMPLING_COSINE &&
       sampling != PPRT_REFERENCE_SAMPLING_MIS)
     fail(PPRT_ERROR_INVALID_ARGUMENT, "unknown sampling " + std::to_string(int(sampling)) + " (AUTO, COSINE or MIS)");
-  const EnvironmentMap& map = committedMap(env);
+  const auto mapPtr = committedMap(env);
+  const EnvironmentMap& map = *mapPtr;
   ReferenceOptions o;
   o.sampling = sampling == PPRT_REFERENCE_SAMPLING_COSINE ? ReferenceSampling::Cosine
                : sampling == PPRT_REFERENCE_SAMPLING_MIS  ? ReferenceSampling::Mis
@@ -953,7 +1281,8 @@ PPRTError pprtSaveSceneRadiancePLY(PPRTScene scene, const float* rgb, size_t cou
   PPRT_CHECK_NULL(scene, "scene");
   PPRT_CHECK_NULL(rgb, "rgb");
   PPRT_CHECK_NULL(path, "path");
-  const SceneData& s = *scene->scene;
+  const auto snap = scene->snapshot();
+  const SceneData& s = *snap;
   if (count != size_t(3) * s.vertexCount())
     fail(PPRT_ERROR_INVALID_ARGUMENT, "count is " + std::to_string(count) + ", expected " + std::to_string(size_t(3) * s.vertexCount()));
   for (size_t i = 0; i < count; ++i)

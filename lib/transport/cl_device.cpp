@@ -155,7 +155,7 @@ ClDevice::ClDevice(const std::map<std::string, std::string>& config, cl_command_
         std::string list;
         for (size_t i = 0; i < all.size(); ++i)
           list += "\n  " + std::to_string(i) + ": " + all[i].name + " (" + all[i].platform_name + ")";
-        fail(PPRT_ERROR_UNSUPPORTED_DEVICE, "no OpenCL device matches '" + want + "' (PPRT_DEVICE or device=); devices:" + list);
+        fail(PPRT_ERROR_UNSUPPORTED_DEVICE, "no OpenCL device matches '" + want + "' ($PPRT_DEVICE or the device option \"device\"); devices:" + list);
       }
     }
     platform_ = chosen->platform;
