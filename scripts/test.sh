@@ -2,7 +2,7 @@
 # Runs every test: installs dependencies, builds with warnings as errors, runs ctest (the core suite
 # of Catch2 tests on PoCL, CLI end to end and the install check; then the real-data suite, which
 # ctest reports as skipped when PPRT_DATA_DIR is absent), the Python bindings' pytest suite and the
-# sanitizer build. PPRT_NO_SKIP=1 (set by .ci/run) turns every skip into a failure.
+# sanitizer builds (ASan + UBSan over the suites; TSan over the thread-safety tests). PPRT_NO_SKIP=1 (set by .ci/run) turns every skip into a failure.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 ./scripts/install-deps.sh
@@ -21,4 +21,5 @@ log=build/ctest.log
 ./scripts/check-skips.sh "$log" ctest
 ./scripts/test-python.sh
 ./scripts/test-sanitizers.sh
+./scripts/test-tsan.sh
 echo "pprt: all tests passed"

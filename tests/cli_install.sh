@@ -7,10 +7,10 @@ prefix=$(mktemp -d)
 work=$(mktemp -d)
 trap 'rm -rf "$prefix" "$work"' EXIT
 cmake --install "$PPRT_BUILD_DIR" --prefix "$prefix" > /dev/null
-lib=$(ls "$prefix"/lib*/libpprt.so.0)
+lib=$(ls "$prefix"/lib*/libpprt.so.1)
 test -f "$prefix/include/pprt/pprt.h"
 test -f "$prefix/include/pprt/pprt.hpp"
-readelf -d "$lib" | grep -q 'SONAME.*libpprt.so.0'
+readelf -d "$lib" | grep -q 'SONAME.*libpprt.so.1'
 # Only pprt* symbols are exported.
 if nm -D --defined-only "$lib" | awk '{print $3}' | grep -v '^pprt' | grep -v '^_' | grep -q .; then
   echo "non-pprt symbols exported:"; nm -D --defined-only "$lib" | awk '{print $3}' | grep -v '^pprt' | head; exit 1

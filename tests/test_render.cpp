@@ -32,7 +32,11 @@ namespace {
 
 struct Device {
   PPRTDevice dev = nullptr;
-  Device() { REQUIRE(pprt_test::newCommittedDevice(&dev) == PPRT_ERROR_NONE); }
+  explicit Device(int64_t threads = 0) {
+    REQUIRE(pprtNewDevice(&dev) == PPRT_ERROR_NONE);
+    REQUIRE(pprtSetDeviceInt(dev, "threads", threads) == PPRT_ERROR_NONE);
+    REQUIRE(pprtCommitDevice(dev) == PPRT_ERROR_NONE);
+  }
   ~Device() { pprtReleaseDevice(dev); }
 };
 
@@ -160,7 +164,7 @@ TEST_CASE("a convex sphere under constant:L0 renders rho*L0 on the object and L0
 }
 
 TEST_CASE("renders are deterministic: bit-identical across runs and thread counts", "[render]") {
-  Device d, d1("verbose=0,threads=1");
+  Device d, d1(1);
   // A sphere on a plane: shadows and interreflection, under a non-constant sky.
   pprt_test::Mesh m = pprt_test::merge(pprt_test::translate(pprt_test::icosphere(2), 0, 1.0, 0), pprt_test::plane(3, 4));
   PPRTTransport t = bakeMesh(d.dev, m, 1, 0.7f);
