@@ -137,7 +137,9 @@ TEST_CASE("the good controls of the corpus load", "[corpus]") {
   REQUIRE(pprtCommitEnvironment(env) == PPRT_ERROR_NONE);
   const char* layout = nullptr;
   REQUIRE(pprtGetEnvironmentString(env, "layout", &layout) == PPRT_ERROR_NONE);
-  CHECK(std::string(layout) == "latlong");
+  CHECK(std::string(layout) == "auto");  // the option as set
+  REQUIRE(pprtGetEnvironmentString(env, "layout_used", &layout) == PPRT_ERROR_NONE);
+  CHECK(std::string(layout) == "latlong");  // what the file is
   pprtReleaseEnvironment(env);
   // The good .pprt: 3 vertices, level 0, the generator's values.
   PPRTTransport t = nullptr;
