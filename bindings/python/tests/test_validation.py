@@ -99,8 +99,12 @@ def test_option_errors(device):
     expect_error(pprt.ErrorCode.INVALID_ARGUMENT, pprt.bake, scene, level=1, overlap=2, match="0 or 1")
     with pytest.raises(TypeError, match="unknown option"):
         pprt.bake(scene, levels=2)
-    expect_error(pprt.ErrorCode.INVALID_ARGUMENT, pprt.Device, "colour=blue", match="unknown device option")
-    expect_error(pprt.ErrorCode.UNSUPPORTED_DEVICE, pprt.Device, device="no-such-device-xyz")
+    with pytest.raises(TypeError):
+        pprt.Device(colour="blue")  # the options are keywords; the old config string is gone
+    with pytest.raises(TypeError):
+        pprt.Device("threads=2")
+    expect_error(pprt.ErrorCode.UNSUPPORTED_DEVICE, pprt.Device, device="no-such-device-xyz",
+                 match="no OpenCL device matches 'no-such-device-xyz'")
     path = CORPUS / "latlong.hdr"
     expect_error(pprt.ErrorCode.INVALID_ARGUMENT, pprt.Environment.load, path, layout="sideways", device=device)
 
@@ -110,3 +114,21 @@ def test_error_is_an_exception_with_code():
     assert isinstance(e, RuntimeError)
     assert (e.code, e.name, e.message) == (pprt.ErrorCode.IO, "PPRT_ERROR_IO", "disk on fire")
     assert issubclass(pprt.Cancelled, pprt.Error)
+
+
+def test_device_options_are_validated_at_commit(tmp_path):
+    """Device(...) keywords go through the typed setters, then pprtCommitDevice validates them."""
+    expect_error(pprt.ErrorCode.INVALID_ARGUMENT, pprt.Device, threads=-1, match="'threads' must be in 0..1024")
+    blocker = tmp_path / "a-file"
+    blocker.write_text("not a folder")
+    expect_error(pprt.ErrorCode.IO, pprt.Device, cache=str(blocker / "cache"), match="cannot create the folder")
+    dev = pprt.Device(threads=1, verbose=False, cache="off")
+    assert dev.name
+
+
+def test_error_messages_are_the_failing_calls(device):
+    """A message is taken with its error: a later failure reports its own, not an earlier one's."""
+    p, t = octahedron()
+    scene = pprt.Scene.from_arrays(p, t, device=device)
+    expect_error(pprt.ErrorCode.INVALID_ARGUMENT, pprt.bake, scene, level=99, match="level must be in")
+    expect_error(pprt.ErrorCode.IO, pprt.Scene.load, "/nonexistent/mesh.ply", device=device, match="/nonexistent/mesh.ply")

@@ -15,26 +15,20 @@ if TYPE_CHECKING:  # pragma: no cover
     import pyopencl.array
 
 
-def _config(config: Optional[str], **keys: Any) -> Optional[bytes]:
-    parts = [config] if config else []
-    for k, v in keys.items():
-        if v is None:
-            continue
-        if isinstance(v, bool):
-            v = int(v)
-        parts.append(f"{k}={v}")
-    return ",".join(parts).encode() if parts else None
-
-
 class Device(_Handle):
     """An OpenCL device with its queue, Embree and compiled kernels.
 
+    The keyword options are the library's device options, set with its typed setters before
+    ``pprtCommitDevice`` (which validates them and says what is wrong); unset ones keep their
+    defaults.
+
     Args:
-        config: the library's ``"key=value,..."`` string (keys: device, threads, verbose).
         device: an index or a substring of the OpenCL device name (default: ``$PPRT_DEVICE``,
             else the first PoCL CPU device).
         threads: Embree ray-tracing threads (0: all cores).
         verbose: log to stderr.
+        cache: the folder of built OpenCL program binaries, ``"off"`` for none (default
+            ``$PPRT_CACHE_DIR``, else ``$XDG_CACHE_HOME/pprt``, else ``~/.cache/pprt``).
     """
 
     _release_fn = lib.pprtReleaseDevice
@@ -42,25 +36,40 @@ class Device(_Handle):
 
     def __init__(
         self,
-        config: Optional[str] = None,
         *,
         device: Union[str, int, None] = None,
         threads: Optional[int] = None,
         verbose: Optional[bool] = None,
+        cache: Optional[str] = None,
     ):
         out = c_void_p()
-        _check(lib.pprtNewDevice(_config(config, device=device, threads=threads, verbose=verbose), byref(out)))
+        _check(lib.pprtNewDevice(byref(out)))
         self._own(out.value)
         self._cl_queue: Any = None
+        self._configure(device=device, threads=threads, verbose=verbose, cache=cache)
+
+    def _configure(self, **options: Any) -> None:
+        """Sets the options that are not None, then commits the device."""
+        for name, value in options.items():
+            if value is None:
+                continue
+            key = name.encode()
+            if isinstance(value, bool):
+                _check(lib.pprtSetDeviceBool(self._h, key, int(value)), self._h)
+            elif isinstance(value, int) and name != "device":
+                _check(lib.pprtSetDeviceInt(self._h, key, value), self._h)
+            else:
+                _check(lib.pprtSetDeviceString(self._h, key, str(value).encode()), self._h)
+        _check(lib.pprtCommitDevice(self._h), self._h)
 
     @classmethod
     def from_queue(
         cls,
         queue: "pyopencl.CommandQueue",
-        config: Optional[str] = None,
         *,
         threads: Optional[int] = None,
         verbose: Optional[bool] = None,
+        cache: Optional[str] = None,
     ) -> "Device":
         """A device that shares a pyopencl command queue (and so its context and device).
 
@@ -73,9 +82,10 @@ class Device(_Handle):
             raise _bad(f"Device.from_queue needs a pyopencl.CommandQueue (or its int_ptr), got {type(queue).__name__}")
         self = cls.__new__(cls)
         out = c_void_p()
-        _check(lib.pprtNewDeviceFromCLQueue(ptr, _config(config, threads=threads, verbose=verbose), byref(out)))
+        _check(lib.pprtNewDeviceFromCLQueue(ptr, byref(out)))
         self._own(out.value)
         self._cl_queue = None if isinstance(queue, int) else queue
+        self._configure(threads=threads, verbose=verbose, cache=cache)
         return self
 
     @classmethod

@@ -100,7 +100,7 @@ class Environment(_Handle):
     @property
     def layout(self) -> str:
         """The layout used (``auto`` resolved)."""
-        return self._string("layout")
+        return self._string("layout_used")
 
     @property
     def path(self) -> str:

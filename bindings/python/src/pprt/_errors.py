@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import ctypes
 import enum
 from typing import TYPE_CHECKING, Optional, Tuple, Union
 
@@ -58,10 +59,22 @@ class Cancelled(Error):
         self.transport: Optional[Transport] = transport
 
 
+def take_message(device: Optional[int]) -> Optional[str]:
+    """The calling thread's first pending error message on device (None: the NULL device), taken:
+    the library clears it, so the next query sees only later errors."""
+    raw = ctypes.c_char_p()
+    lib.pprtGetDeviceError(device, ctypes.byref(raw))
+    return raw.value.decode("utf-8", "replace") if raw.value else None
+
+
 def _error(code: int, device: Optional[int]) -> Error:
-    """The exception for a failed call; device: the handle the library filed the message under."""
-    raw = lib.pprtGetLastErrorMessage(device)
-    message = raw.decode("utf-8", "replace") if raw else lib.pprtGetErrorString(code).decode()
+    """The exception for a failed call; device: the handle the library filed the message under
+    (a call given no valid handle files it under the NULL device, looked at next)."""
+    message = take_message(device) if device else None
+    if message is None:
+        message = take_message(None)
+    if message is None:
+        message = lib.pprtGetErrorString(code).decode()
     return (Cancelled if code == ErrorCode.CANCELLED else Error)(code, message)
 
 
