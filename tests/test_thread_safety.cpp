@@ -272,6 +272,54 @@ TEST_CASE("threads: setting albedo while a bake of the scene runs: the bake keep
   pprtReleaseDevice(dev);
 }
 
+TEST_CASE("threads: albedo swaps racing executes and reads, with no ordering between them", "[thread]") {
+  // No gates here: ThreadSanitizer sees the scene's data read by every execute and getter while
+  // another thread swaps it, and each result is whole: one albedo or the other, never a mixture.
+  PPRTDevice dev = newDevice();
+  PPRTScene scene = octahedron(dev, 0.5f);
+  PPRTBake bake = committedBake(scene, 0, 0);
+  PPRTEnvironment sky = nullptr;
+  REQUIRE(pprtNewEnvironment(dev, "constant:1,1,1", &sky) == PPRT_ERROR_NONE);
+  REQUIRE(pprtCommitEnvironment(sky) == PPRT_ERROR_NONE);
+  std::atomic<int> wrong{0}, executes{0};
+  std::thread baker([&] {
+    for (int k = 0; k < 8; ++k) {
+      PPRTTransport t = nullptr;
+      std::vector<float> rgb(18), albedo(18);
+      if (pprtExecuteBake(bake, &t) != PPRT_ERROR_NONE || pprtRelight(t, sky, rgb.data(), rgb.size()) != PPRT_ERROR_NONE) {
+        ++wrong;
+      } else {
+        const float a = rgb[0] < 0.75f ? 0.5f : 1.0f;
+        for (float x : rgb)
+          if (std::abs(x - a) > 1e-4f * a) ++wrong;
+        ++executes;
+      }
+      if (t) pprtReleaseTransport(t);
+      if (pprtGetSceneFloats(scene, "albedo", albedo.data(), albedo.size()) != PPRT_ERROR_NONE) ++wrong;
+      for (float x : albedo)
+        if (x != albedo[0] || (x != 0.5f && x != 1.0f)) ++wrong;
+    }
+  });
+  std::thread setter([&] {
+    const std::vector<float> half(18, 0.5f);
+    for (int k = 0; k < 40; ++k) {
+      if (k % 2) {
+        if (pprtSetSceneAlbedo(scene, 1.0f, 1.0f, 1.0f) != PPRT_ERROR_NONE) ++wrong;
+      } else if (pprtSetSceneVertexAlbedo(scene, half.data()) != PPRT_ERROR_NONE) {
+        ++wrong;
+      }
+    }
+  });
+  baker.join();
+  setter.join();
+  CHECK(wrong == 0);
+  CHECK(executes == 8);
+  pprtReleaseEnvironment(sky);
+  pprtReleaseBake(bake);
+  pprtReleaseScene(scene);
+  pprtReleaseDevice(dev);
+}
+
 TEST_CASE("threads: a second execute of a running bake is refused; options set meanwhile un-commit it", "[thread]") {
   PPRTDevice dev = newDevice();
   PPRTScene scene = octahedron(dev, 0.5f);
