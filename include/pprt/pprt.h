@@ -12,12 +12,16 @@
  *  - Every function may be called from any thread, concurrently with any other, on the same or on
  *    different handles and devices, unless stated otherwise below. Handles of one device must not
  *    be mixed with another device's.
- *  - Releasing a handle while another thread uses it through a call in flight is safe: that call
- *    holds its own reference (pprtExecuteBake holds the bake, its scene and the device) until it
- *    returns; the object is freed when the last reference goes.
+ *  - A handle passed to a call must stay referenced while the call runs; the objects it depends on
+ *    may be released at any time, from any thread, since it holds references to them (a bake its
+ *    scene, a scene its device). The exception: a running pprtExecuteBake holds its own reference
+ *    to the bake, so the caller's last references to the bake, scene and device may be dropped (on
+ *    another thread or in a callback) while it runs. Objects are freed when the last reference goes.
  *  - pprtSetSceneAlbedo / pprtSetSceneVertexAlbedo while pprtExecuteBake runs on the same scene:
  *    the running bake uses the scene as it was when the execute started; later executes see the
  *    change. Setting a bake's options while it executes un-commits it for the next execute only.
+ *  - Setting an environment's options un-commits it until its next commit; a commit while other
+ *    threads relight with it gives each of them the old map or the new one, never a mixture.
  *  - One bake executes on one thread at a time: a concurrent second pprtExecuteBake of the same
  *    bake is INVALID_OPERATION. Different bakes, of one or several devices, run in parallel.
  *  - Level, progress and error callbacks run on the thread that made the call, without any of the
