@@ -132,3 +132,27 @@ def test_error_messages_are_the_failing_calls(device):
     scene = pprt.Scene.from_arrays(p, t, device=device)
     expect_error(pprt.ErrorCode.INVALID_ARGUMENT, pprt.bake, scene, level=99, match="level must be in")
     expect_error(pprt.ErrorCode.IO, pprt.Scene.load, "/nonexistent/mesh.ply", device=device, match="/nonexistent/mesh.ply")
+
+
+def test_error_messages_are_per_thread(device):
+    """Two threads failing on one device at once each get their own call's message."""
+    import threading
+
+    seen = {}
+
+    def fail(i):
+        for r in range(20):
+            path = f"/nonexistent/thread{i}-{r}.ply"
+            try:
+                pprt.Scene.load(path, device=device)
+            except pprt.Error as e:
+                if path not in e.message:
+                    seen[i] = e.message
+                    return
+
+    threads = [threading.Thread(target=fail, args=(i,)) for i in range(3)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert seen == {}
