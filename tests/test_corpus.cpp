@@ -13,6 +13,7 @@
 #include <vector>
 
 #include "pprt/pprt.h"
+#include "api_util.h"
 
 namespace {
 
@@ -47,11 +48,14 @@ std::string lower(std::string s) {
 
 struct Device {
   PPRTDevice dev = nullptr;
-  Device() { REQUIRE(pprtNewDevice("verbose=0", &dev) == PPRT_ERROR_NONE); }
+  Device() { REQUIRE(pprt_test::newCommittedDevice(&dev) == PPRT_ERROR_NONE); }
   ~Device() { pprtReleaseDevice(dev); }
+  // The pending error's message, or the last one taken (a query clears the pending error).
+  mutable std::string last;
   std::string message() const {
-    const char* m = pprtGetLastErrorMessage(dev);
-    return m ? m : "";
+    std::string m = pprt_test::errorMessage(dev);
+    if (!m.empty()) last = m;
+    return last;
   }
 };
 
@@ -133,7 +137,9 @@ TEST_CASE("the good controls of the corpus load", "[corpus]") {
   REQUIRE(pprtCommitEnvironment(env) == PPRT_ERROR_NONE);
   const char* layout = nullptr;
   REQUIRE(pprtGetEnvironmentString(env, "layout", &layout) == PPRT_ERROR_NONE);
-  CHECK(std::string(layout) == "latlong");
+  CHECK(std::string(layout) == "auto");  // the option as set
+  REQUIRE(pprtGetEnvironmentString(env, "layout_used", &layout) == PPRT_ERROR_NONE);
+  CHECK(std::string(layout) == "latlong");  // what the file is
   pprtReleaseEnvironment(env);
   // The good .pprt: 3 vertices, level 0, the generator's values.
   PPRTTransport t = nullptr;

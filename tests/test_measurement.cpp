@@ -6,6 +6,7 @@
 
 #include <string>
 
+#include "api_util.h"
 #include "pprt/pprt.h"
 #include "shapes.h"
 #include "tools/pprt_tools.h"
@@ -17,7 +18,7 @@ struct Bake {
   PPRTScene scene = nullptr;
   PPRTBake bake = nullptr;
   Bake() {
-    REQUIRE(pprtNewDevice("verbose=0", &dev) == PPRT_ERROR_NONE);
+    REQUIRE(pprt_test::newCommittedDevice(&dev) == PPRT_ERROR_NONE);
     const pprt_test::Mesh m = pprt_test::icosphere(1);
     REQUIRE(pprtNewSceneFromArrays(dev, m.positions.data(), m.positions.size() / 3, m.triangles.data(),
                                    m.triangles.size() / 3, nullptr, &scene) == PPRT_ERROR_NONE);
@@ -51,11 +52,11 @@ TEST_CASE("measurement switches are the tools', not pprtSetBakeInt's", "[api][me
   for (const char* name : {"skip_horizon", "skip_grey", "skip_unoccluded", "adaptive", "reuse_rays"}) {
     INFO(name);
     CHECK(pprtSetBakeInt(b.bake, name, 0) == PPRT_ERROR_INVALID_ARGUMENT);
-    CHECK(std::string(pprtGetLastErrorMessage(b.dev)).find("unknown bake option") != std::string::npos);
+    CHECK(pprt_test::errorMessage(b.dev).find("unknown bake option") != std::string::npos);
     CHECK(pprtToolsSetBakeMeasurement(b.bake, name, 1) == PPRT_ERROR_NONE);
   }
   CHECK(pprtToolsSetBakeMeasurement(b.bake, "level", 0) == PPRT_ERROR_INVALID_ARGUMENT);
-  CHECK(std::string(pprtGetLastErrorMessage(b.dev)).find("unknown measurement switch 'level'") != std::string::npos);
+  CHECK(pprt_test::errorMessage(b.dev).find("unknown measurement switch 'level'") != std::string::npos);
   CHECK(pprtToolsSetBakeMeasurement(b.bake, "adaptive", 2) == PPRT_ERROR_INVALID_ARGUMENT);
   CHECK(pprtToolsSetBakeMeasurement(b.bake, nullptr, 0) == PPRT_ERROR_INVALID_ARGUMENT);
   CHECK(pprtToolsSetBakeMeasurement(nullptr, "adaptive", 0) == PPRT_ERROR_INVALID_ARGUMENT);

@@ -24,6 +24,7 @@
 #include "pprt/pprt.h"
 #include "sphere/cells.h"
 #include "support.h"
+#include "api_util.h"
 #include "tools/image.h"
 #include "tools/pprt_tools.h"
 #include "tools/render.h"
@@ -34,7 +35,11 @@ namespace {
 
 struct Device {
   PPRTDevice dev = nullptr;
-  explicit Device(const char* config = "verbose=0") { REQUIRE(pprtNewDevice(config, &dev) == PPRT_ERROR_NONE); }
+  explicit Device(int64_t threads = 0) {
+    REQUIRE(pprtNewDevice(&dev) == PPRT_ERROR_NONE);
+    REQUIRE(pprtSetDeviceInt(dev, "threads", threads) == PPRT_ERROR_NONE);
+    REQUIRE(pprtCommitDevice(dev) == PPRT_ERROR_NONE);
+  }
   ~Device() { pprtReleaseDevice(dev); }
 };
 
@@ -162,7 +167,7 @@ TEST_CASE("a convex sphere under constant:L0 renders rho*L0 on the object and L0
 }
 
 TEST_CASE("renders are deterministic: bit-identical across runs and thread counts", "[render]") {
-  Device d, d1("verbose=0,threads=1");
+  Device d, d1(1);
   // A sphere on a plane: shadows and interreflection, under a non-constant sky.
   pprt_test::Mesh m = pprt_test::merge(pprt_test::translate(pprt_test::icosphere(2), 0, 1.0, 0), pprt_test::plane(3, 4));
   PPRTTransport t = bakeMesh(d.dev, m, 1, 0.7f);
@@ -315,14 +320,14 @@ TEST_CASE("auto-exposure, text and argument errors", "[render][api]") {
         PPRT_ERROR_INVALID_ARGUMENT);
   CHECK(pprtDrawImageText(img.data(), 200, 40, 0, 0, 16, "bad \xff byte", 0, 0, 0, nullptr, nullptr) ==
         PPRT_ERROR_INVALID_ARGUMENT);
-  CHECK(std::string(pprtGetLastErrorMessage(nullptr)).find("UTF-8") != std::string::npos);
+  CHECK(pprt_test::errorMessage(nullptr).find("UTF-8") != std::string::npos);
   CHECK(pprtDrawImageText(img.data(), 200, 40, 0, 0, 2, "tiny", 0, 0, 0, nullptr, nullptr) == PPRT_ERROR_INVALID_ARGUMENT);
   {
     // A missing font is an I/O error naming the file, not a caption silently left out.
     const std::string font = pprt_test::tempDir() + "/no-such-font.ttf";
     setenv("PPRT_FONT", font.c_str(), 1);
     const PPRTError e = pprtDrawImageText(nullptr, 0, 0, 0, 0, 16, "x", 0, 0, 0, &tw, &th);
-    const std::string message = pprtGetLastErrorMessage(nullptr);
+    const std::string message = pprt_test::errorMessage(nullptr);
     unsetenv("PPRT_FONT");
     CHECK(e == PPRT_ERROR_IO);
     CHECK(message.find(font) != std::string::npos);
@@ -330,9 +335,11 @@ TEST_CASE("auto-exposure, text and argument errors", "[render][api]") {
 
   // Bad sizes, NULLs, a missing folder: errors with messages, no files.
   std::vector<uint8_t> px(3 * 4 * 4, 7);
+  pprt_test::errorMessage(nullptr);  // take what earlier calls left: a query returns the first error since the last
   CHECK(pprtWriteImagePNG(nullptr, px.data(), 4, 4) == PPRT_ERROR_INVALID_ARGUMENT);
+  CHECK(pprt_test::errorMessage(nullptr).find("path is NULL") != std::string::npos);
   CHECK(pprtWriteImagePNG("x.png", px.data(), 0, 4) == PPRT_ERROR_INVALID_ARGUMENT);
-  CHECK(std::string(pprtGetLastErrorMessage(nullptr)).find("image size") != std::string::npos);
+  CHECK(pprt_test::errorMessage(nullptr).find("image size") != std::string::npos);
   std::string dir = pprt_test::tempDir();
   std::string missing = dir + "/no/such/folder/x.png";
   CHECK(pprtWriteImagePNG(missing.c_str(), px.data(), 4, 4) == PPRT_ERROR_IO);
@@ -350,9 +357,10 @@ TEST_CASE("auto-exposure, text and argument errors", "[render][api]") {
   REQUIRE(pprtRenderDefaultCamera(t, 0, 0, 0, 30, 1.0, &cam) == PPRT_ERROR_NONE);
   CHECK(pprtRenderDefaultCamera(t, 0, 0, 0, 0, 1.0, &cam) == PPRT_ERROR_INVALID_ARGUMENT);
   CHECK(pprtRenderImage(t, radiance.data(), 3 * 41, nullptr, &cam, 8, 8, 1, out.data(), nullptr) == PPRT_ERROR_INVALID_ARGUMENT);
+  pprt_test::errorMessage(d.dev);  // a query returns the first error since the previous one
   CHECK(pprtRenderImage(t, radiance.data(), radiance.size(), env, &cam, 8, 8, 1, out.data(), nullptr) ==
         PPRT_ERROR_INVALID_OPERATION);  // environment not committed
-  CHECK(std::string(pprtGetLastErrorMessage(d.dev)).find("pprtCommitEnvironment") != std::string::npos);
+  CHECK(pprt_test::errorMessage(d.dev).find("pprtCommitEnvironment") != std::string::npos);
   CHECK(pprtRenderImage(t, radiance.data(), radiance.size(), nullptr, &cam, 8, 8, 9, out.data(), nullptr) ==
         PPRT_ERROR_INVALID_ARGUMENT);
   CHECK(out[0] == -1.0f);  // untouched on failure

@@ -2,6 +2,7 @@
 // through the same machinery as api.cpp's own (the calling thread's message for the device, the
 // device's error callback) and read the same handles.
 #pragma once
+#include <memory>
 #include <string>
 
 #include "api/handles.h"
@@ -14,8 +15,9 @@ namespace pprt::api {
 // entry points do and returns its PPRTError.
 PPRTError recordCurrentException(PPRTDevice device);
 
-// The environment's map; INVALID_OPERATION before pprtCommitEnvironment.
-const EnvironmentMap& committedMap(PPRTEnvironment env);
+// The environment's committed map, shared (a later commit swaps in a new one without touching it);
+// INVALID_OPERATION before pprtCommitEnvironment.
+std::shared_ptr<const EnvironmentMap> committedMap(PPRTEnvironment env);
 
 // Runs body as the body of a C entry point: PPRT_ERROR_NONE, or the error it threw, recorded for device.
 template <typename Body>

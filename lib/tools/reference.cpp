@@ -523,7 +523,8 @@ PPRTError pprtReferenceRadiance(PPRTScene scene, PPRTEnvironment env, int bounce
     requireNonNull(env, "environment");
     requireNonNull(rgb, "rgb (out)");
     if (env->device != scene->device) fail(PPRT_ERROR_INVALID_ARGUMENT, "environment and scene belong to different devices");
-    const SceneData& s = *scene->scene;
+    const std::shared_ptr<const SceneData> snapshot = scene->snapshot();  // a concurrent albedo change swaps, never mutates
+    const SceneData& s = *snapshot;
     if (count != size_t(3) * s.vertexCount())
       fail(PPRT_ERROR_INVALID_ARGUMENT, "count is " + std::to_string(count) + ", expected 3 * vertices = " +
                                             std::to_string(size_t(3) * s.vertexCount()));
@@ -533,7 +534,7 @@ PPRTError pprtReferenceRadiance(PPRTScene scene, PPRTEnvironment env, int bounce
     if (sampling != PPRT_REFERENCE_SAMPLING_AUTO && sampling != PPRT_REFERENCE_SAMPLING_COSINE &&
         sampling != PPRT_REFERENCE_SAMPLING_MIS)
       fail(PPRT_ERROR_INVALID_ARGUMENT, "unknown sampling " + std::to_string(int(sampling)) + " (AUTO, COSINE or MIS)");
-    const EnvironmentMap& map = committedMap(env);
+    const std::shared_ptr<const EnvironmentMap> map = committedMap(env);
     ReferenceOptions o;
     o.sampling = sampling == PPRT_REFERENCE_SAMPLING_COSINE ? ReferenceSampling::Cosine
                  : sampling == PPRT_REFERENCE_SAMPLING_MIS  ? ReferenceSampling::Mis
@@ -542,7 +543,7 @@ PPRTError pprtReferenceRadiance(PPRTScene scene, PPRTEnvironment env, int bounce
     o.samples = samples;
     o.seed = seed;
     o.threads = threads > 0 ? threads : scene->device->device->threads();
-    ReferenceResult r = computeReference(scene->device->device->embree(), s, map, o);
+    ReferenceResult r = computeReference(scene->device->device->embree(), s, *map, o);
     std::string embreeError = scene->device->device->takeEmbreeError();
     if (!embreeError.empty()) fail(PPRT_ERROR_EMBREE, embreeError);
     std::vector<float> mean = r.rgb(0, bounces);
@@ -559,7 +560,8 @@ PPRTError pprtSaveSceneRadiancePLY(PPRTScene scene, const float* rgb, size_t cou
     requireNonNull(scene, "scene");
     requireNonNull(rgb, "rgb");
     requireNonNull(path, "path");
-    const SceneData& s = *scene->scene;
+    const std::shared_ptr<const SceneData> snapshot = scene->snapshot();  // a concurrent albedo change swaps, never mutates
+    const SceneData& s = *snapshot;
     if (count != size_t(3) * s.vertexCount())
       fail(PPRT_ERROR_INVALID_ARGUMENT, "count is " + std::to_string(count) + ", expected " + std::to_string(size_t(3) * s.vertexCount()));
     for (size_t i = 0; i < count; ++i)

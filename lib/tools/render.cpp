@@ -290,11 +290,11 @@ PPRTError pprtRenderImage(PPRTTransport transport, const float* vertexRgb, size_
     if (count != size_t(3) * t.vertices)
       fail(PPRT_ERROR_INVALID_ARGUMENT, "count is " + std::to_string(count) + ", expected 3 * vertices = " +
                                             std::to_string(size_t(3) * t.vertices));
-    const EnvironmentMap* bg = nullptr;
+    std::shared_ptr<const EnvironmentMap> bg;
     if (background) {
       if (background->device != transport->device)
         fail(PPRT_ERROR_INVALID_ARGUMENT, "environment and transport belong to different devices");
-      bg = &committedMap(background);
+      bg = committedMap(background);
     }
     Camera c;
     c.position = Vec3(camera->position[0], camera->position[1], camera->position[2]);
@@ -303,7 +303,7 @@ PPRTError pprtRenderImage(PPRTTransport transport, const float* vertexRgb, size_
     c.fovDegrees = camera->fovDegrees;
     // Render into scratch buffers so a failure leaves the caller's arrays untouched (API contract).
     std::vector<float> img(size_t(3) * width * height), cov(coverage ? size_t(width) * height : 0);
-    renderTransport(t, vertexRgb, bg, c, width, height, samples, img.data(), coverage ? cov.data() : nullptr);
+    renderTransport(t, vertexRgb, bg.get(), c, width, height, samples, img.data(), coverage ? cov.data() : nullptr);
     std::memcpy(rgb, img.data(), img.size() * sizeof(float));
     if (coverage) std::memcpy(coverage, cov.data(), cov.size() * sizeof(float));
   });
@@ -315,7 +315,7 @@ PPRTError pprtRenderEnvironmentImage(PPRTEnvironment env, int level, int width, 
     checkImageBuffer(rgb, width, height, "rgb (out)");
     if (level > kMaxLevel) fail(PPRT_ERROR_INVALID_ARGUMENT, "level must be < 0 (the map) or in 0.." + std::to_string(kMaxLevel));
     std::vector<float> img(size_t(3) * width * height);
-    renderEnvironmentPreview(committedMap(env), level, width, height, img.data());
+    renderEnvironmentPreview(*committedMap(env), level, width, height, img.data());
     std::memcpy(rgb, img.data(), img.size() * sizeof(float));
   });
 }
