@@ -1,5 +1,6 @@
 // Every C entry point. Each body runs inside PPRT_TRY/PPRT_CATCH: no C++ exception crosses the C
-// boundary; errors become a PPRTError plus a per-thread message (and the device's error callback).
+// boundary; an error becomes a PPRTError, the device's pending error for the calling thread (the
+// first since that thread's last pprtGetDeviceError) and a call of the device's error callback.
 #include <algorithm>
 #include <cmath>
 #include <cstdlib>
