@@ -17,7 +17,7 @@
 #include "core/sysinfo.h"
 #include "scene/scene.h"
 #include "sphere/cells.h"
-#include "transport/cl_device.h"
+#include "device/cl_device.h"
 #include "visibility/visibility.h"
 
 using namespace pprt;

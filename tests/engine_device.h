@@ -4,7 +4,7 @@
 #include <memory>
 #include <string>
 
-#include "transport/cl_device.h"
+#include "device/cl_device.h"
 
 namespace pprt_test {
 

@@ -17,7 +17,7 @@
 #include "engine_device.h"
 #include "support.h"
 #include "transport/bake.h"
-#include "transport/cl_device.h"
+#include "device/cl_device.h"
 #include "visibility/visibility.h"
 
 using namespace pprt;

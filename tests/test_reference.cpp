@@ -15,7 +15,7 @@
 #include "engine_device.h"
 #include "support.h"
 #include "transport/bake.h"
-#include "transport/cl_device.h"
+#include "device/cl_device.h"
 
 using namespace pprt;
 using pprt_test::Mesh;

@@ -8,7 +8,7 @@
 #include "envmap/envmap.h"
 #include "scene/scene.h"
 #include "transport/bake.h"
-#include "transport/cl_device.h"
+#include "device/cl_device.h"
 
 struct PPRTRefCounted {
   std::atomic<int> refs{1};

@@ -16,7 +16,7 @@
 #include "core/sysinfo.h"
 #include "io/pprt_file.h"
 #include "sphere/cells.h"
-#include "transport/cl_device.h"
+#include "device/cl_device.h"
 
 namespace pprt::cluster {
 

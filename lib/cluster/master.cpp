@@ -20,7 +20,7 @@
 #include "envmap/envmap.h"
 #include "io/pprt_file.h"
 #include "sphere/cells.h"
-#include "transport/cl_device.h"
+#include "device/cl_device.h"
 #include "visibility/visibility.h"
 
 namespace pprt::cluster {

@@ -284,55 +284,21 @@ std::vector<float> unpackChunks(const Bytes& packed, const std::vector<uint32_t>
   return out;
 }
 
-namespace {
-
-cl_mem makeBuffer(cl_context ctx, cl_mem_flags flags, size_t bytes, const void* host) {
-  cl_int s = CL_SUCCESS;
-  if (bytes == 0) {
-    flags &= ~cl_mem_flags(CL_MEM_USE_HOST_PTR | CL_MEM_COPY_HOST_PTR);
-    host = nullptr;
-  }
-  cl_mem m = clCreateBuffer(ctx, flags, std::max<size_t>(bytes, 16), const_cast<void*>(host), &s);
-  checkCL(s, "clCreateBuffer (cluster IR)");
-  return m;
-}
-
-template <typename T>
-void setArg(cl_kernel k, cl_uint i, const T& v) {
-  checkCL(clSetKernelArg(k, i, sizeof(T), &v), "clSetKernelArg (pprt_ir_channel)");
-}
-
-void release(cl_mem& m) {
-  if (m) clReleaseMemObject(m);
-  m = nullptr;
-}
-
-}  // namespace
-
 RowIr::RowIr(std::shared_ptr<ClDevice> dev, const SceneData& scene, SparseRows A, uint32_t channels)
     : dev_(std::move(dev)), A_(std::move(A)), albedo_(scene.albedo), vertices_(uint32_t(scene.vertexCount())),
       channels_(channels) {
   cl_context ctx = dev_->context();
-  const cl_mem_flags ro = CL_MEM_READ_ONLY | CL_MEM_USE_HOST_PTR;
-  rowPtr_ = makeBuffer(ctx, ro, A_.rowPtr.size() * 4, A_.rowPtr.data());
-  cols_ = makeBuffer(ctx, ro, A_.cols.size() * 4, A_.cols.data());
-  vals_ = makeBuffer(ctx, ro, A_.vals.size() * 4, A_.vals.data());
-  rowVertex_ = makeBuffer(ctx, ro, A_.rowVertex.size() * 4, A_.rowVertex.data());
-  albedoBuf_ = makeBuffer(ctx, ro, albedo_.size() * 4, albedo_.data());
+  rowPtr_ = inputBuffer(ctx, A_.rowPtr);
+  cols_ = inputBuffer(ctx, A_.cols);
+  vals_ = inputBuffer(ctx, A_.vals);
+  rowVertex_ = inputBuffer(ctx, A_.rowVertex);
+  albedoBuf_ = inputBuffer(ctx, albedo_);
   const size_t chunkBytes = size_t(channels_) * vertices_ * kIrWidth * sizeof(float);
-  cur_ = makeBuffer(ctx, CL_MEM_READ_WRITE | CL_MEM_ALLOC_HOST_PTR, chunkBytes, nullptr);
-  scratch_ = makeBuffer(ctx, CL_MEM_READ_WRITE, chunkBytes, nullptr);
+  cur_ = ClBuffer(ctx, CL_MEM_READ_WRITE | CL_MEM_ALLOC_HOST_PTR, chunkBytes, nullptr, "clCreateBuffer (cluster IR)");
+  scratch_ = ClBuffer(ctx, CL_MEM_READ_WRITE, chunkBytes, nullptr, "clCreateBuffer (cluster IR)");
 }
 
-RowIr::~RowIr() {
-  release(rowPtr_);
-  release(cols_);
-  release(vals_);
-  release(rowVertex_);
-  release(albedoBuf_);
-  release(cur_);
-  release(scratch_);
-}
+RowIr::~RowIr() = default;
 
 void RowIr::run(const float* prev, const std::vector<uint32_t>& widths, uint64_t r0, uint64_t r1,
                 std::vector<float>& energy, std::vector<float>& values) {
@@ -346,46 +312,30 @@ void RowIr::run(const float* prev, const std::vector<uint32_t>& widths, uint64_t
   cl_context ctx = dev_->context();
   cl_command_queue q = dev_->queue();
   cl_kernel k = dev_->kernel("pprt_ir_channel");
-  cl_mem energyBuf = makeBuffer(ctx, CL_MEM_READ_WRITE, ch * size_t(r1) * sizeof(float), nullptr);
-  struct Guard {
-    cl_mem& m;
-    ~Guard() { release(m); }
-  } eg{energyBuf};
+  const ClBuffer energyBuf(ctx, CL_MEM_READ_WRITE, ch * size_t(r1) * sizeof(float), nullptr, "clCreateBuffer (cluster IR)");
   for (size_t c = 0; c < nc; ++c) {
-    cl_mem prevBuf = makeBuffer(ctx, CL_MEM_READ_ONLY | CL_MEM_USE_HOST_PTR, chunkFloats * sizeof(float),
-                                prev + c * chunkFloats);
-    Guard pg{prevBuf};
+    const ClBuffer prevBuf(ctx, CL_MEM_READ_ONLY | CL_MEM_USE_HOST_PTR, chunkFloats * sizeof(float), prev + c * chunkFloats,
+                           "clCreateBuffer (cluster IR)");
     const uint32_t rows = uint32_t(r1), cellsArg = uint32_t(kIrWidth), start = 0, width = widths[c];
     // Same argument order as bake.cpp; the transport argument is a scratch chunk (the master
     // accumulates T), and the global offset restricts the launch to rows [r0, r1).
-    setArg(k, 0, rowPtr_);
-    setArg(k, 1, cols_);
-    setArg(k, 2, vals_);
-    setArg(k, 3, rowVertex_);
-    setArg(k, 4, rows);
-    setArg(k, 5, vertices_);
+    setKernelArgs(k, 0, rowPtr_.get(), cols_.get(), vals_.get(), rowVertex_.get(), rows, vertices_);
     // arg 6, the channel, is set per launch below (one launch per channel, as bake.cpp does).
-    setArg(k, 7, albedoBuf_);
-    setArg(k, 8, prevBuf);
-    setArg(k, 9, cur_);
-    setArg(k, 10, scratch_);
-    setArg(k, 11, cellsArg);
-    setArg(k, 12, start);
-    setArg(k, 13, width);
-    setArg(k, 14, energyBuf);
-    setArg(k, 15, rowVertex_);  // chunk rows by vertex: slot = vertex
+    // rowVertex_ as the slot argument: chunk rows by vertex, slot = vertex.
+    setKernelArgs(k, 7, albedoBuf_.get(), prevBuf.get(), cur_.get(), scratch_.get(), cellsArg, start, width,
+                  energyBuf.get(), rowVertex_.get());
     size_t offset = size_t(r0), global = (n + 63) / 64 * 64, local = 64;
     for (uint32_t cc = 0; cc < channels_; ++cc) {
-      setArg(k, 6, cc);
+      setKernelArgs(k, 6, cc);
       checkCL(clEnqueueNDRangeKernel(q, k, 1, &offset, &global, &local, 0, nullptr, nullptr),
               "pprt_ir_channel (cluster rows)");
     }
     for (size_t cc = 0; cc < ch; ++cc)
-      checkCL(clEnqueueReadBuffer(q, energyBuf, CL_FALSE, (cc * size_t(r1) + size_t(r0)) * sizeof(float), n * sizeof(float),
+      checkCL(clEnqueueReadBuffer(q, energyBuf.get(), CL_FALSE, (cc * size_t(r1) + size_t(r0)) * sizeof(float), n * sizeof(float),
                                   energy.data() + (c * ch + cc) * n, 0, nullptr, nullptr),
               "read IR energy (cluster rows)");
     cl_int s = CL_SUCCESS;
-    auto* mapped = static_cast<const float*>(clEnqueueMapBuffer(q, cur_, CL_TRUE, CL_MAP_READ, 0,
+    auto* mapped = static_cast<const float*>(clEnqueueMapBuffer(q, cur_.get(), CL_TRUE, CL_MAP_READ, 0,
                                                                 chunkFloats * sizeof(float), 0, nullptr, nullptr, &s));
     checkCL(s, "clEnqueueMapBuffer (cluster IR)");
     for (size_t cc = 0; cc < ch; ++cc)
@@ -393,7 +343,7 @@ void RowIr::run(const float* prev, const std::vector<uint32_t>& widths, uint64_t
         const float* src = mapped + (cc * vertices_ + A_.rowVertex[r0 + i]) * size_t(kIrWidth);
         std::memcpy(values.data() + ((c * ch + cc) * n + i) * size_t(kIrWidth), src, kIrWidth * sizeof(float));
       }
-    checkCL(clEnqueueUnmapMemObject(q, cur_, const_cast<float*>(mapped), 0, nullptr, nullptr), "clEnqueueUnmapMemObject");
+    checkCL(clEnqueueUnmapMemObject(q, cur_.get(), const_cast<float*>(mapped), 0, nullptr, nullptr), "clEnqueueUnmapMemObject");
     checkCL(clFinish(q), "clFinish (cluster IR)");
   }
 }

@@ -13,7 +13,7 @@
 #include "cluster/wire.h"
 #include "scene/scene.h"
 #include "transport/bake.h"
-#include "transport/cl_device.h"
+#include "device/cl_device.h"
 #include "visibility/visibility.h"
 
 namespace pprt::cluster {
@@ -90,8 +90,8 @@ private:
   SparseRows A_;
   std::vector<float> albedo_;
   uint32_t vertices_ = 0, channels_ = 1;
-  cl_mem rowPtr_ = nullptr, cols_ = nullptr, vals_ = nullptr, rowVertex_ = nullptr, albedoBuf_ = nullptr;
-  cl_mem cur_ = nullptr, scratch_ = nullptr;
+  ClBuffer rowPtr_, cols_, vals_, rowVertex_, albedoBuf_;
+  ClBuffer cur_, scratch_;
 };
 
 }  // namespace pprt::cluster

@@ -14,7 +14,7 @@
 #include "cluster/parts.h"
 #include "core/sysinfo.h"
 #include "sphere/cells.h"
-#include "transport/cl_device.h"
+#include "device/cl_device.h"
 #include "visibility/visibility.h"
 
 namespace pprt::cluster {
@@ -129,13 +129,10 @@ private:
     if (fault_.kind == "hang") raise(SIGSTOP);  // the whole process stops: no heartbeats, no results
     if (fault_.kind == "opencl") {
       // A real OpenCL error through the same path as any other: a read past a buffer's end.
-      cl_int s = CL_SUCCESS;
-      cl_mem m = clCreateBuffer(dev_->context(), CL_MEM_READ_WRITE, 16, nullptr, &s);
-      checkCL(s, "clCreateBuffer (injected fault)");
+      const ClBuffer small(dev_->context(), CL_MEM_READ_WRITE, 16, nullptr, "clCreateBuffer (injected fault)");
       std::vector<char> dst(1 << 20);
-      s = clEnqueueReadBuffer(dev_->queue(), m, CL_TRUE, 0, dst.size(), dst.data(), 0, nullptr, nullptr);
-      clReleaseMemObject(m);
-      checkCL(s, "clEnqueueReadBuffer (injected fault)");
+      checkCL(clEnqueueReadBuffer(dev_->queue(), small.get(), CL_TRUE, 0, dst.size(), dst.data(), 0, nullptr, nullptr),
+              "clEnqueueReadBuffer (injected fault)");
     }
     fail(PPRT_ERROR_INVALID_ARGUMENT, "injected fault: bad task at level " + std::to_string(level));
   }

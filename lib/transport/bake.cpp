@@ -7,6 +7,7 @@
 #include <sys/mman.h>
 
 #include "core/sysinfo.h"
+#include "device/opencl.h"
 #include "io/pprt_file.h"
 #include "progressive/checkpoint.h"
 #include "sphere/cells.h"
@@ -15,42 +16,6 @@
 namespace pprt {
 
 namespace {
-
-// Owns one cl_mem.
-struct ClBuffer {
-  cl_mem mem = nullptr;
-  ClBuffer() = default;
-  ClBuffer(cl_context ctx, cl_mem_flags flags, size_t bytes, void* host = nullptr) {
-    cl_int s = CL_SUCCESS;
-    if (bytes == 0) {
-      // An empty input: a placeholder so the kernel still gets a valid argument.
-      flags &= ~cl_mem_flags(CL_MEM_USE_HOST_PTR | CL_MEM_COPY_HOST_PTR);
-      host = nullptr;
-    }
-    mem = clCreateBuffer(ctx, flags, std::max<size_t>(bytes, 16), host, &s);
-    checkCL(s, "clCreateBuffer");
-  }
-  ~ClBuffer() {
-    if (mem) clReleaseMemObject(mem);
-  }
-  ClBuffer(const ClBuffer&) = delete;
-  ClBuffer& operator=(const ClBuffer&) = delete;
-};
-
-// Read-only input that the device reads in place where it can (PoCL: no copy).
-template <typename T>
-cl_mem inputBuffer(cl_context ctx, const std::vector<T>& v, ClBuffer& owner) {
-  new (&owner) ClBuffer(ctx, CL_MEM_READ_ONLY | CL_MEM_USE_HOST_PTR, v.size() * sizeof(T),
-                        const_cast<T*>(v.data()));
-  return owner.mem;
-}
-
-inline void setArgs(cl_kernel, cl_uint) {}
-template <typename A, typename... Rest>
-void setArgs(cl_kernel k, cl_uint index, const A& a, const Rest&... rest) {
-  checkCL(clSetKernelArg(k, index, sizeof(A), &a), "clSetKernelArg");
-  setArgs(k, index + 1, rest...);
-}
 
 size_t roundUp(size_t n, size_t m) { return (n + m - 1) / m * m; }
 
@@ -114,8 +79,8 @@ struct IrBuffers {
       q1.reset(new ClBuffer(ctx, zeroFlags, chunkBytes, zeros1->data()));
       q2.reset(new ClBuffer(ctx, zeroFlags, chunkBytes, zeros2->data()));
       if (!cpu) {
-        zeroBuffer(q, q1->mem, chunkBytes);
-        zeroBuffer(q, q2->mem, chunkBytes);
+        zeroBuffer(q, q1->get(), chunkBytes);
+        zeroBuffer(q, q2->get(), chunkBytes);
       }
       bytes = chunkBytes;
     } else {
@@ -124,14 +89,14 @@ struct IrBuffers {
         if (written[slot] && !rows[slot]) stale.push_back(slot);
       const size_t rowBytes = size_t(width) * sizeof(float);
       if (stale.size() > slots / 8) {  // many: one fill of everything beats a command per row
-        zeroBuffer(q, q1->mem, chunkBytes);
-        zeroBuffer(q, q2->mem, chunkBytes);
+        zeroBuffer(q, q1->get(), chunkBytes);
+        zeroBuffer(q, q2->get(), chunkBytes);
       } else {
         for (uint32_t slot : stale)
           for (uint32_t ch = 0; ch < channels; ++ch) {
             const size_t offset = (size_t(ch) * slots + slot) * rowBytes;
-            zeroBuffer(q, q1->mem, rowBytes, offset);
-            zeroBuffer(q, q2->mem, rowBytes, offset);
+            zeroBuffer(q, q1->get(), rowBytes, offset);
+            zeroBuffer(q, q2->get(), rowBytes, offset);
           }
       }
     }
@@ -319,20 +284,23 @@ std::shared_ptr<Transport> shadeDirect(const std::shared_ptr<ClDevice>& dev, con
   cl_context ctx = dev->context();
 
   Timer ds;
-  ClBuffer bNormals, bAlbedo, bCorners, bVector, bMask, bStraddleCells;
-  cl_mem normals = inputBuffer(ctx, scene.normals, bNormals);
-  cl_mem albedo = inputBuffer(ctx, scene.albedo, bAlbedo);
-  cl_mem corners = inputBuffer(ctx, cl.cornersF, bCorners);
+  ClBuffer bNormals = inputBuffer(ctx, scene.normals);
+  cl_mem normals = bNormals.get();
+  ClBuffer bAlbedo = inputBuffer(ctx, scene.albedo);
+  cl_mem albedo = bAlbedo.get();
+  ClBuffer bCorners = inputBuffer(ctx, cl.cornersF);
+  cl_mem corners = bCorners.get();
   // W_j planar (x, y, z planes padded to 16 cells) for pprt_ds's 16-wide loads.
   const uint32_t cellsPadded = uint32_t(roundUp(cells, 16));
   std::vector<float> planarW(size_t(3) * cellsPadded, 0.0f);
   for (uint32_t j = 0; j < cells; ++j)
     for (uint32_t k = 0; k < 3; ++k) planarW[size_t(k) * cellsPadded + j] = cl.vectorIrradianceF[3 * size_t(j) + k];
-  cl_mem vectorIrradiance = inputBuffer(ctx, planarW, bVector);
-  cl_mem mask = inputBuffer(ctx, vis.occludedMask, bMask);
-  cl_mem straddleCells = nullptr;
+  ClBuffer bVector = inputBuffer(ctx, planarW);
+  cl_mem vectorIrradiance = bVector.get();
+  ClBuffer bMask = inputBuffer(ctx, vis.occludedMask);
+  cl_mem mask = bMask.get();
   cl_kernel kds = dev->kernel("pprt_ds");
-  setArgs(kds, 0, t->buffer, cells, nv, channels, normals, albedo, vectorIrradiance, cellsPadded, mask, vis.wordsPerRow);
+  setKernelArgs(kds, 0, t->buffer, cells, nv, channels, normals, albedo, vectorIrradiance, cellsPadded, mask, vis.wordsPerRow);
   // One shape for every level: 64 vertices x one 16-cell group per work-group (PoCL compiles one
   // kernel per shape).
   size_t global[2] = {cellsPadded / 16, roundUp(nv, kDsGroup)};
@@ -355,10 +323,11 @@ std::shared_ptr<Transport> shadeDirect(const std::shared_ptr<ClDevice>& dev, con
     }
   }
   const uint32_t entries = uint32_t(entryCell.size());
-  ClBuffer bEntryVertex;
-  cl_mem straddleVertex = inputBuffer(ctx, entryVertex, bEntryVertex);
-  straddleCells = inputBuffer(ctx, entryCell, bStraddleCells);
-  setArgs(kh, 0, t->buffer, cells, nv, channels, normals, albedo, corners, mask, vis.wordsPerRow, entries,
+  ClBuffer bEntryVertex = inputBuffer(ctx, entryVertex);
+  cl_mem straddleVertex = bEntryVertex.get();
+  ClBuffer bStraddleCells = inputBuffer(ctx, entryCell);
+  cl_mem straddleCells = bStraddleCells.get();
+  setKernelArgs(kh, 0, t->buffer, cells, nv, channels, normals, albedo, corners, mask, vis.wordsPerRow, entries,
           straddleVertex, straddleCells);
   size_t gh = roundUp(std::max<uint32_t>((entries + 15) / 16, 1), kRowGroup), lh = kRowGroup;
   if (entries > 0) checkCL(clEnqueueNDRangeKernel(q, kh, 1, nullptr, &gh, &lh, 0, nullptr, nullptr), "pprt_ds_horizon");
@@ -376,8 +345,8 @@ void addInterreflections(const std::shared_ptr<ClDevice>& dev, const SceneData& 
   std::lock_guard<std::mutex> g(dev->lock());
   cl_command_queue q = dev->queue();
   cl_context ctx = dev->context();
-  ClBuffer bAlbedo;
-  cl_mem albedo = inputBuffer(ctx, scene.albedo, bAlbedo);
+  ClBuffer bAlbedo = inputBuffer(ctx, scene.albedo);
+  cl_mem albedo = bAlbedo.get();
   Timer ir;
   // With the skip switched off (for measurement), every vertex is an IR row, occluded or not, and
   // IR runs even when nothing is occluded.
@@ -419,13 +388,18 @@ void addInterreflections(const std::shared_ptr<ClDevice>& dev, const SceneData& 
   for (uint32_t i = 0; i < nv; ++i) slotOf[order[i]] = i;
   for (uint32_t& c : A.cols) c = slotOf[c];
   for (size_t r = 0; r < A.rows(); ++r) rowSlot[r] = slotOf[A.rowVertex[r]];
-  ClBuffer bRowPtr, bCols, bVals, bRowVertex, bRowSlot, bOrder;
-  cl_mem rowSlotMem = inputBuffer(ctx, rowSlot, bRowSlot);
-  cl_mem orderMem = inputBuffer(ctx, order, bOrder);
-  cl_mem rowPtr = inputBuffer(ctx, A.rowPtr, bRowPtr);
-  cl_mem cols = inputBuffer(ctx, A.cols, bCols);
-  cl_mem vals = inputBuffer(ctx, A.vals, bVals);
-  cl_mem rowVertex = inputBuffer(ctx, A.rowVertex, bRowVertex);
+  ClBuffer bRowSlot = inputBuffer(ctx, rowSlot);
+  cl_mem rowSlotMem = bRowSlot.get();
+  ClBuffer bOrder = inputBuffer(ctx, order);
+  cl_mem orderMem = bOrder.get();
+  ClBuffer bRowPtr = inputBuffer(ctx, A.rowPtr);
+  cl_mem rowPtr = bRowPtr.get();
+  ClBuffer bCols = inputBuffer(ctx, A.cols);
+  cl_mem cols = bCols.get();
+  ClBuffer bVals = inputBuffer(ctx, A.vals);
+  cl_mem vals = bVals.get();
+  ClBuffer bRowVertex = inputBuffer(ctx, A.rowVertex);
+  cl_mem rowVertex = bRowVertex.get();
   const uint32_t rows = uint32_t(A.rows());
   // Chunks of 64 cells; a level of at most 16 cells (level 0) takes the 16-wide kernels, which give
   // the same bits with a quarter of the work (kernels/ir.cl).
@@ -470,25 +444,25 @@ void addInterreflections(const std::shared_ptr<ClDevice>& dev, const SceneData& 
     const uint32_t start = c * chunkWidth, width = std::min<uint32_t>(chunkWidth, cells - start);
     // The chunk of T0 (every vertex, every channel) into P0 in slot order; columns past width are
     // zero (a partial last chunk would otherwise see the previous chunk's columns in its sums).
-    setArgs(kgather, 0, t->buffer, cells, start, width, orderMem, nv, sumRows, p0.mem, rowSums.mem);
+    setKernelArgs(kgather, 0, t->buffer, cells, start, width, orderMem, nv, sumRows, p0.get(), rowSums.get());
     size_t gg = roundUp(sumRows, kRowGroup), lg = kRowGroup;
     checkCL(clEnqueueNDRangeKernel(q, kgather, 1, nullptr, &gg, &lg, 0, nullptr, nullptr), "pprt_gather_chunk");
-    checkCL(clEnqueueReadBuffer(q, rowSums.mem, CL_TRUE, 0, sumRows * sizeof(float), hostEnergy.data(), 0, nullptr,
+    checkCL(clEnqueueReadBuffer(q, rowSums.get(), CL_TRUE, 0, sumRows * sizeof(float), hostEnergy.data(), 0, nullptr,
                                 nullptr),
             "read row sums");
     double e0 = sumSlots(hostEnergy), total = e0;
     rep.bounceEnergy[0] += e0;
     rep.bounceChunks[0] += 1;
-    cl_mem prev = p0.mem, cur = q1.mem, spare = q2.mem;
+    cl_mem prev = p0.get(), cur = q1.get(), spare = q2.get();
     for (int b = 1; b <= o.bounces; ++b) {
       // One launch per channel (see pprt_ir_channel): the stop below still sums all channels.
       size_t gi = roundUp(rows, kRowGroup), li = kRowGroup;
       for (uint32_t ch = 0; ch < channels; ++ch) {
-        setArgs(kir, 0, rowPtr, cols, vals, rowVertex, rows, nv, ch, albedo, prev, cur, t->buffer, cells, start, width,
-                energy.mem, rowSlotMem);
+        setKernelArgs(kir, 0, rowPtr, cols, vals, rowVertex, rows, nv, ch, albedo, prev, cur, t->buffer, cells, start, width,
+                energy.get(), rowSlotMem);
         checkCL(clEnqueueNDRangeKernel(q, kir, 1, nullptr, &gi, &li, 0, nullptr, nullptr), "pprt_ir_channel");
       }
-      checkCL(clEnqueueReadBuffer(q, energy.mem, CL_TRUE, 0, size_t(channels) * rows * sizeof(float),
+      checkCL(clEnqueueReadBuffer(q, energy.get(), CL_TRUE, 0, size_t(channels) * rows * sizeof(float),
                                   hostEnergy.data(), 0, nullptr, nullptr),
               "read IR energy");
       double eb = sumFloats(hostEnergy, size_t(channels) * rows);
@@ -499,7 +473,7 @@ void addInterreflections(const std::shared_ptr<ClDevice>& dev, const SceneData& 
       total += eb;
       // Adaptive stop per chunk: the bounce added less than threshold of this chunk's energy.
       if (o.adaptive && eb <= o.threshold * total) break;
-      cl_mem next = (prev == p0.mem) ? spare : prev;
+      cl_mem next = (prev == p0.get()) ? spare : prev;
       prev = cur;
       cur = next;
     }
@@ -783,11 +757,11 @@ void relight(const Transport& t, cl_mem light, size_t lightOffsetFloats, cl_mem 
   const uint32_t cellsPadded = uint32_t(roundUp(t.cells, 32));
   ClBuffer planar(ctx, CL_MEM_READ_WRITE, size_t(3) * cellsPadded * sizeof(float));
   cl_kernel kp = dev.kernel("pprt_light_planar");
-  setArgs(kp, 0, light, uint32_t(lightOffsetFloats), t.cells, planar.mem, cellsPadded);
+  setKernelArgs(kp, 0, light, uint32_t(lightOffsetFloats), t.cells, planar.get(), cellsPadded);
   size_t gp = roundUp(cellsPadded, kRowGroup), lp = kRowGroup;
   checkCL(clEnqueueNDRangeKernel(q, kp, 1, nullptr, &gp, &lp, 0, nullptr, nullptr), "pprt_light_planar");
   cl_kernel kr = dev.kernel("pprt_relight");
-  setArgs(kr, 0, t.buffer, t.vertices, t.cells, t.channels, planar.mem, cellsPadded, out, uint32_t(outOffsetFloats));
+  setKernelArgs(kr, 0, t.buffer, t.vertices, t.cells, t.channels, planar.get(), cellsPadded, out, uint32_t(outOffsetFloats));
   size_t gr = roundUp(std::max<uint32_t>(t.vertices, 1), kRowGroup), lr = kRowGroup;
   checkCL(clEnqueueNDRangeKernel(q, kr, 1, nullptr, &gr, &lr, 0, nullptr, nullptr), "pprt_relight");
   // The planar buffer is released on return; OpenCL keeps it alive until the kernels finish.
@@ -801,10 +775,10 @@ std::vector<float> relightHost(const Transport& t, const std::vector<float>& lig
   ClBuffer light(ctx, CL_MEM_READ_ONLY | CL_MEM_COPY_HOST_PTR, lightCells.size() * sizeof(float),
                  const_cast<float*>(lightCells.data()));
   ClBuffer out(ctx, CL_MEM_WRITE_ONLY, size_t(3) * t.vertices * sizeof(float));
-  relight(t, light.mem, 0, out.mem, 0);
+  relight(t, light.get(), 0, out.get(), 0);
   std::vector<float> rgb(size_t(3) * t.vertices);
   std::lock_guard<std::mutex> g(t.device->lock());
-  checkCL(clEnqueueReadBuffer(t.device->queue(), out.mem, CL_TRUE, 0, rgb.size() * sizeof(float), rgb.data(), 0,
+  checkCL(clEnqueueReadBuffer(t.device->queue(), out.get(), CL_TRUE, 0, rgb.size() * sizeof(float), rgb.data(), 0,
                               nullptr, nullptr),
           "read relight output");
   return rgb;

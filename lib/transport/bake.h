@@ -10,7 +10,7 @@
 #include <vector>
 
 #include "scene/scene.h"
-#include "transport/cl_device.h"
+#include "device/cl_device.h"
 #include "visibility/visibility.h"
 
 namespace pprt {

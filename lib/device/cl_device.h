@@ -11,12 +11,9 @@
 #include <string>
 
 #include "core/common.h"
+#include "device/opencl.h"
 
 namespace pprt {
-
-// Throws pprt::Error(PPRT_ERROR_OPENCL) with the call and the OpenCL error name on failure.
-void checkCL(cl_int status, const char* what);
-const char* clErrorName(cl_int status);
 
 class ClDevice {
 public:

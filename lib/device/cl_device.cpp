@@ -1,4 +1,4 @@
-#include "transport/cl_device.h"
+#include "device/cl_device.h"
 
 #include <zlib.h>
 
@@ -17,33 +17,6 @@ namespace pprt {
 
 // Program sources in build order; pprt_shared.h comes first so the .cl files need no include path.
 static const char* const kKernelFiles[] = {"pprt_shared.h", "ds.cl", "ir.cl", "relight.cl"};
-
-const char* clErrorName(cl_int s) {
-  switch (s) {
-#define PPRT_CL_CASE(x) case x: return #x;
-    PPRT_CL_CASE(CL_SUCCESS) PPRT_CL_CASE(CL_DEVICE_NOT_FOUND) PPRT_CL_CASE(CL_DEVICE_NOT_AVAILABLE)
-    PPRT_CL_CASE(CL_COMPILER_NOT_AVAILABLE) PPRT_CL_CASE(CL_MEM_OBJECT_ALLOCATION_FAILURE)
-    PPRT_CL_CASE(CL_OUT_OF_RESOURCES) PPRT_CL_CASE(CL_OUT_OF_HOST_MEMORY) PPRT_CL_CASE(CL_BUILD_PROGRAM_FAILURE)
-    PPRT_CL_CASE(CL_INVALID_VALUE) PPRT_CL_CASE(CL_INVALID_DEVICE) PPRT_CL_CASE(CL_INVALID_CONTEXT)
-    PPRT_CL_CASE(CL_INVALID_COMMAND_QUEUE) PPRT_CL_CASE(CL_INVALID_MEM_OBJECT) PPRT_CL_CASE(CL_INVALID_KERNEL)
-    PPRT_CL_CASE(CL_INVALID_KERNEL_NAME) PPRT_CL_CASE(CL_INVALID_ARG_INDEX) PPRT_CL_CASE(CL_INVALID_ARG_VALUE)
-    PPRT_CL_CASE(CL_INVALID_ARG_SIZE) PPRT_CL_CASE(CL_INVALID_WORK_GROUP_SIZE) PPRT_CL_CASE(CL_INVALID_WORK_ITEM_SIZE)
-    PPRT_CL_CASE(CL_INVALID_GLOBAL_WORK_SIZE) PPRT_CL_CASE(CL_INVALID_BUFFER_SIZE) PPRT_CL_CASE(CL_INVALID_OPERATION)
-    PPRT_CL_CASE(CL_INVALID_PLATFORM) PPRT_CL_CASE(CL_INVALID_KERNEL_ARGS)
-    case -1001: return "CL_PLATFORM_NOT_FOUND_KHR";
-#undef PPRT_CL_CASE
-    default: return "CL_ERROR";
-  }
-}
-
-void checkCL(cl_int status, const char* what) {
-  if (status == CL_SUCCESS) return;
-  PPRTError code = (status == CL_MEM_OBJECT_ALLOCATION_FAILURE || status == CL_OUT_OF_HOST_MEMORY ||
-                    status == CL_INVALID_BUFFER_SIZE)
-                       ? PPRT_ERROR_OUT_OF_MEMORY
-                       : PPRT_ERROR_OPENCL;
-  fail(code, std::string("OpenCL: ") + what + " failed: " + clErrorName(status) + " (" + std::to_string(status) + ")");
-}
 
 static std::string deviceInfoString(cl_device_id d, cl_device_info what) {
   size_t n = 0;
