@@ -46,6 +46,7 @@ for scene in ["bunny_plane", "box", "sphere"]:
         if not j:
             continue
         L = j["levels"][-1]
+        sparsity = j["shapes"][-1]["occluded_fraction"]  # the model's: occluded entries / (vertices * cells)
         m = L.get("model", {})
         me, other = ("forecast_v1", "forecast_v2") if mode == "v1" else ("forecast_v2", "forecast_v1")
         re_, rother = ("after_trace_v1", "after_trace_v2") if mode == "v1" else ("after_trace_v2", "after_trace_v1")
@@ -55,9 +56,9 @@ for scene in ["bunny_plane", "box", "sphere"]:
         rp = m.get(re_, {}).get("after_trace_ms", float("nan"))
         fo = m.get(other, {}).get("total_ms", float("nan"))
         ro = m.get(rother, {}).get("after_trace_ms", float("nan"))
-        rows.append([scene, mode, L["sparsity_of_I"], L["ir_nnz"], act, fc, pct(fc, act), ract, rp, pct(rp, ract), fo, ro])
+        rows.append([scene, mode, sparsity, L["ir_nnz"], act, fc, pct(fc, act), ract, rp, pct(rp, ract), fo, ro])
         md.append("| %s | %.1f%% | %.3g | %s | %.0f | %.0f | %+.0f%% | %.0f | %.0f | %+.0f%% | %.0f / %.0f |" % (
-            scene, 100 * L["sparsity_of_I"], L["ir_nnz"], mode.upper(), act, fc, pct(fc, act), ract, rp, pct(rp, ract), fo, ro))
+            scene, 100 * sparsity, L["ir_nnz"], mode.upper(), act, fc, pct(fc, act), ract, rp, pct(rp, ract), fo, ro))
 write_csv("cluster_model.csv", ["scene", "mode", "sparsity_of_I", "nnz_A", "measured_ms", "forecast_ms", "forecast_error_pct",
                                 "after_trace_measured_ms", "after_trace_predicted_ms", "after_trace_error_pct",
                                 "other_mode_forecast_ms", "other_mode_after_trace_ms"], rows)

@@ -15,6 +15,7 @@
 #include "cluster/internal.h"
 #include "core/sysinfo.h"
 #include "io/pprt_file.h"
+#include "transport/transport_file.h"
 #include "sphere/cells.h"
 #include "device/cl_device.h"
 
@@ -250,18 +251,11 @@ int runSingleNode(Context& c) {
   const double start = c.now();
   BakeCallbacks cb;
   cb.onLevel = [&](const std::shared_ptr<Transport>& t, const LevelReport& rep) {
-    TransportFile f;
-    f.vertexCount = t->vertices;
-    f.level = t->level;
-    f.cellCount = t->cells;
-    f.channels = t->channels;
-    f.bounces = uint32_t(rep.bouncesRun);
+    TransportFile f = transportFileOf(
+        c.scene->positions, c.scene->normals, c.scene->triangles, t->level, t->channels, uint32_t(rep.bouncesRun),
+        nlohmann::json{{"cluster_fingerprint", std::to_string(c.fingerprint)}, {"mode", "single"}}.dump());
     f.transport.resize(t->floatCount());
     t->read(f.transport.data());
-    f.positions = c.scene->positions;
-    f.normals = c.scene->normals;
-    f.triangles = c.scene->triangles;
-    f.report = nlohmann::json{{"cluster_fingerprint", std::to_string(c.fingerprint)}, {"mode", "single"}}.dump();
     writeTransportFile(levelPath(c.opt.output, rep.level), f);
     if (rep.level == c.opt.maxLevel) writeTransportFile(c.opt.output, f);
     const double now = start + rep.publishedMs;  // ready, as the cluster's times (the file follows)

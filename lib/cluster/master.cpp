@@ -20,6 +20,7 @@
 #include "envmap/envmap.h"
 #include "io/pprt_file.h"
 #include "sphere/cells.h"
+#include "transport/transport_file.h"
 #include "device/cl_device.h"
 #include "visibility/visibility.h"
 
@@ -538,20 +539,6 @@ private:
     return o;
   }
 
-  static void fillReport(LevelReport& rep, const Visibility& vis, uint32_t channels) {
-    rep.level = vis.level;
-    rep.cells = vis.cells;
-    rep.raysTraced = vis.raysTraced;
-    rep.raysReused = vis.raysReused;
-    rep.cellsBelowHorizon = vis.cellsBelowHorizon;
-    rep.occludedRays = vis.occludedRays;
-    rep.backFaceHits = vis.backFaceHits;
-    rep.rowsWithOcclusion = vis.rowsWithOcclusion;
-    rep.mergeMs = vis.mergeMs;
-    rep.channels = int(channels);
-    rep.visibilityBytes = int64_t(vis.bytes());
-  }
-
   LevelShape shapeOf(const Visibility& vis, const LevelReport& rep, double visBytes) const {
     LevelShape s;
     s.level = vis.level;
@@ -832,7 +819,7 @@ private:
       auto vis = std::make_shared<Visibility>(runPumping([&] { return assembleVisibility(parts, nv_, r); }));
       c_.interval(r, "assemble", 0, asmStart, c_.now());
       run.traceEndMs = c_.now();
-      fillReport(run.rep, *vis, c_.channels);
+      run.rep = levelReportOf(*vis, c_.channels, c_.bake.adaptive ? c_.bake.threshold : 0.0);
       run.rep.traceMs = tp.endMs - tp.startMs;
       run.passes.push_back(tp);
       run.shape = shapeOf(*vis, run.rep, visBytes);
@@ -1078,6 +1065,8 @@ private:
       LevelRun& L = levelRuns_[idx];
       L.readyMs = ready;
       L.rep.publishedMs = ready;
+      L.rep.transportBytes = int64_t(T.size() * sizeof(float));
+      L.rep.peakRssBytes = peakRssBytes();
       pubs_.push_back({L.level, int(cellCount(L.level)), L.mode, ready});
       lastT_ = T;
       snapshot = L;
@@ -1097,19 +1086,12 @@ private:
   void writeLevel(size_t idx, const LevelRun& snapshot, const std::vector<float>& T, Transport* onDevice) {
     const double s = c_.now();
     const int r = snapshot.level;
-    TransportFile f;
-    f.vertexCount = uint32_t(nv_);
-    f.level = uint32_t(r);
-    f.cellCount = uint32_t(cellCount(r));
-    f.channels = c_.channels;
-    f.bounces = uint32_t(snapshot.rep.bouncesRun);
-    f.transport = T;
-    f.positions = c_.scene->positions;
-    f.normals = c_.scene->normals;
-    f.triangles = c_.scene->triangles;
     json j = levelJson(snapshot);
     j["cluster_fingerprint"] = fingerprintText();
-    f.report = j.dump(2);
+    TransportFile f = transportFileOf(c_.scene->positions, c_.scene->normals, c_.scene->triangles, uint32_t(r),
+                                      c_.channels, uint32_t(snapshot.rep.bouncesRun), j.dump(2));
+    f.transportView = T.data();  // written from the level's floats, not a copy of them
+    f.transportViewCount = T.size();
     const std::string path = levelPath(c_.opt.output, r);
     writeTransportFile(path, f);
     if (r == c_.opt.maxLevel) {
@@ -1162,20 +1144,9 @@ private:
   }
 
   json levelJson(const LevelRun& L) const {
-    const LevelReport& r = L.rep;
-    json j;
-    j["level"] = L.level;
+    // The single-node bake's keys, then what only a cluster level has.
+    json j = levelReportJson(L.rep);
     j["mode"] = L.mode;
-    j["cells"] = r.cells;
-    j["rays_traced"] = r.raysTraced;
-    j["rays_reused"] = r.raysReused;
-    j["occluded_rays"] = r.occludedRays;
-    j["sparsity_of_I"] = L.shape.occludedFraction;
-    j["ir_rows"] = r.irRows;
-    j["ir_nnz"] = r.nnz;
-    j["ir_nnz_before_merge"] = r.nnzBeforeMerge;
-    j["bounces_run"] = r.bouncesRun;
-    j["bounce_energy"] = r.bounceEnergy;
     j["chunk_bounces"] = L.shape.chunkBounces;
     j["start_ms"] = L.startMs;
     j["trace_end_ms"] = L.traceEndMs;
@@ -1183,8 +1154,6 @@ private:
     j["written_ms"] = L.publishedMs;
     j["level_ms"] = L.readyMs - L.startMs;
     j["master_ds_ir_ms"] = L.masterMs;
-    j["ds_ms"] = r.dsMs;
-    j["ir_ms"] = r.irMs;
     j["vis_bytes"] = L.shape.visBytes;
     json passes = json::array();
     for (const PassStat& p : L.passes) {
@@ -1207,7 +1176,7 @@ private:
       if (L.predicted) {
         m["forecast_v1"] = L.v1.json();
         m["forecast_v2"] = L.v2.json();
-        m["forecast_shape"] = {{"rays_traced", L.forecastShape.raysTraced}, {"sparsity_of_I", L.forecastShape.occludedFraction},
+        m["forecast_shape"] = {{"rays_traced", L.forecastShape.raysTraced}, {"occluded_cell_fraction", L.forecastShape.occludedFraction},
                                {"nnz", L.forecastShape.nnz}, {"chunk_bounces", L.forecastShape.chunkBounces}};
       }
       if (L.decided) {

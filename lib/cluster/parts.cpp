@@ -42,6 +42,7 @@ VisPart extractPart(const Visibility& vis, uint64_t begin, uint64_t end) {
   p.cellsBelowHorizon = vis.cellsBelowHorizon;
   p.occludedRays = vis.occludedRays;
   p.backFaceHits = vis.backFaceHits;
+  p.nearFieldRays = vis.nearFieldRays;
   return p;
 }
 
@@ -59,7 +60,7 @@ void writePart(ByteWriter& w, const VisPart& p) {
   w.putVec(p.A.cols);
   w.putVec(p.A.vals);
   w.put(p.A.nnzBeforeMerge);
-  int64_t c[5] = {p.raysTraced, p.raysReused, p.cellsBelowHorizon, p.occludedRays, p.backFaceHits};
+  int64_t c[6] = {p.raysTraced, p.raysReused, p.cellsBelowHorizon, p.occludedRays, p.backFaceHits, p.nearFieldRays};
   w.put(c);
 }
 
@@ -78,13 +79,14 @@ VisPart readPart(ByteReader& r) {
   p.A.cols = r.getVec<uint32_t>();
   p.A.vals = r.getVec<float>();
   p.A.nnzBeforeMerge = r.get<int64_t>();
-  int64_t c[5];
+  int64_t c[6];
   r.take(c, sizeof c);
   p.raysTraced = c[0];
   p.raysReused = c[1];
   p.cellsBelowHorizon = c[2];
   p.occludedRays = c[3];
   p.backFaceHits = c[4];
+  p.nearFieldRays = c[5];
   // Consistency, so a corrupt result is reported here rather than read out of bounds later.
   const size_t n = size_t(p.end - p.begin);
   uint64_t entries = 0, straddle = 0;

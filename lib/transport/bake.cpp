@@ -11,6 +11,7 @@
 #include "io/pprt_file.h"
 #include "progressive/checkpoint.h"
 #include "sphere/cells.h"
+#include "transport/transport_file.h"
 #include "visibility/visibility.h"
 
 namespace pprt {
@@ -256,10 +257,6 @@ int64_t estimateBakeBytes(const SceneData& scene, const BakeOptions& o, double o
   return int64_t(std::min(peak + fixed + tables, 9e18));
 }
 
-namespace {
-
-}  // namespace
-
 std::shared_ptr<Transport> shadeVisibility(const std::shared_ptr<ClDevice>& dev, const SceneData& scene, const Visibility& vis,
                                       const BakeOptions& o, uint32_t channels, LevelReport& rep,
                                       const BakeCallbacks& cb) {
@@ -487,62 +484,6 @@ void addInterreflections(const std::shared_ptr<ClDevice>& dev, const SceneData& 
   rep.irMs = ir.ms();
 }
 
-namespace {
-
-nlohmann::json levelJson(const LevelReport& r) {
-  nlohmann::json j;
-  j["level"] = r.level;
-  j["cells"] = r.cells;
-  j["rays_traced"] = r.raysTraced;
-  j["rays_reused"] = r.raysReused;
-  j["near_field_rays"] = r.nearFieldRays;
-  j["cells_below_horizon_skipped"] = r.cellsBelowHorizon;
-  j["occluded_rays"] = r.occludedRays;
-  j["back_face_hits"] = r.backFaceHits;
-  double tested = double(r.raysTraced + r.raysReused);
-  j["occluded_fraction"] = tested > 0 ? double(r.occludedRays) / tested : 0.0;
-  j["rows_with_occlusion"] = r.rowsWithOcclusion;
-  j["ir_rows"] = r.irRows;
-  j["ir_nnz_before_merge"] = r.nnzBeforeMerge;
-  j["ir_nnz"] = r.nnz;
-  j["ir_skipped"] = r.irSkipped;
-  j["bounces_run"] = r.bouncesRun;
-  j["bounce_energy"] = r.bounceEnergy;
-  if (r.irChunks > 0) {
-    j["ir_chunks"] = r.irChunks;
-    j["bounce_chunks"] = r.bounceChunks;
-  }
-  std::vector<double> rel;
-  double total = 0;
-  for (double e : r.bounceEnergy) total += e;
-  for (double e : r.bounceEnergy) rel.push_back(total > 0 ? e / total : 0.0);
-  j["bounce_energy_fraction"] = rel;
-  // Stopped by the cap rather than the threshold: estimate what the remaining bounces would add
-  // from the last two (a geometric tail, ratio q = E_b / E_{b-1}).
-  const size_t nb = r.bounceEnergy.size();
-  bool capped = !r.irSkipped && nb >= 2 && total > 0 && r.bounceEnergy[nb - 1] > r.threshold * total;
-  j["stopped_at_bounce_cap"] = capped;
-  // With a single bounce there is no ratio: the next bounce is taken to be as large as the last.
-  double left = capped ? r.bounceEnergy[nb - 1] / total : 0.0;
-  if (capped && nb >= 3 && r.bounceEnergy[nb - 2] > 0) {
-    double q = r.bounceEnergy[nb - 1] / r.bounceEnergy[nb - 2];
-    left = q < 1 ? r.bounceEnergy[nb - 1] * q / (1 - q) / total : -1.0;  // -1: not converging
-  }
-  j["energy_left_fraction_estimate"] = left;
-  j["channels"] = r.channels;
-  j["trace_ms"] = r.traceMs;
-  j["merge_ms"] = r.mergeMs;
-  j["ds_ms"] = r.dsMs;
-  j["ir_ms"] = r.irMs;
-  j["published_ms"] = r.publishedMs;
-  j["transport_bytes"] = r.transportBytes;
-  j["visibility_bytes"] = r.visibilityBytes;
-  j["peak_rss_bytes"] = r.peakRssBytes;
-  return j;
-}
-
-}  // namespace
-
 BakeResult runBake(const std::shared_ptr<ClDevice>& dev, const std::shared_ptr<const SceneData>& scenePtr,
                    const BakeOptions& o, const BakeCallbacks& cb) {
   Timer total;
@@ -637,21 +578,7 @@ BakeResult runBake(const std::shared_ptr<ClDevice>& dev, const std::shared_ptr<c
       std::shared_ptr<Visibility> cur = vis;
       nextVis = std::async(std::launch::async, [&trace, level, cur] { return trace(level + 1, cur.get()); });
     }
-    LevelReport rep;
-    rep.level = level;
-    rep.cells = vis->cells;
-    rep.raysTraced = vis->raysTraced;
-    rep.raysReused = vis->raysReused;
-    rep.nearFieldRays = vis->nearFieldRays;
-    rep.cellsBelowHorizon = vis->cellsBelowHorizon;
-    rep.occludedRays = vis->occludedRays;
-    rep.backFaceHits = vis->backFaceHits;
-    rep.rowsWithOcclusion = vis->rowsWithOcclusion;
-    rep.traceMs = vis->traceMs;
-    rep.mergeMs = vis->mergeMs;
-    rep.channels = int(channels);
-    rep.threshold = o.adaptive ? o.threshold : 0.0;
-    rep.visibilityBytes = int64_t(vis->bytes());
+    LevelReport rep = levelReportOf(*vis, channels, o.adaptive ? o.threshold : 0.0);
     std::shared_ptr<Transport> t;
     // The previous level's transport was published (the caller retained it if it wanted it).
     result.transport.reset();
@@ -722,7 +649,7 @@ BakeResult runBake(const std::shared_ptr<ClDevice>& dev, const std::shared_ptr<c
   j["memory_estimate_bytes"] = estimate;
   j["resumed_from_level"] = result.resumedFromLevel;
   j["levels"] = nlohmann::json::array();
-  for (auto& r : result.levels) j["levels"].push_back(levelJson(r));
+  for (auto& r : result.levels) j["levels"].push_back(levelReportJson(r));
   j["total_ms"] = total.ms();
   j["peak_rss_bytes"] = peakRssBytes();
   result.reportJson = j.dump(2);
@@ -731,16 +658,7 @@ BakeResult runBake(const std::shared_ptr<ClDevice>& dev, const std::shared_ptr<c
 }
 
 void saveTransport(const Transport& t, const std::string& path) {
-  TransportFile f;
-  f.vertexCount = t.vertices;
-  f.level = t.level;
-  f.cellCount = t.cells;
-  f.channels = t.channels;
-  f.bounces = t.bounces;
-  f.positions = t.positions;
-  f.normals = t.normals;
-  f.triangles = t.triangles;
-  f.report = t.report;
+  TransportFile f = transportFileOf(t.positions, t.normals, t.triangles, t.level, t.channels, t.bounces, t.report);
   // No second copy of the transport in memory.
   t.withHostView([&](const float* data) {
     f.transportView = data;

@@ -11,6 +11,7 @@
 
 #include "scene/scene.h"
 #include "device/cl_device.h"
+#include "progressive/level_report.h"
 #include "visibility/visibility.h"
 
 namespace pprt {
@@ -61,24 +62,6 @@ public:
   void write(const float* src);          // blocking copy from host
   // Maps the buffer for reading (zero-copy on CPU devices), calls f, unmaps.
   void withHostView(const std::function<void(const float*)>& f) const;
-};
-
-struct LevelReport {
-  int level = 0;
-  int64_t cells = 0, raysTraced = 0, raysReused = 0, cellsBelowHorizon = 0, occludedRays = 0, backFaceHits = 0;
-  int64_t rowsWithOcclusion = 0, irRows = 0, nnzBeforeMerge = 0, nnz = 0;
-  int64_t nearFieldRays = 0;  // traced rays started past their vertex's free near field
-  int bouncesRun = 0;
-  std::vector<double> bounceEnergy;     // sum over T_b (b = 0: direct)
-  // IR runs in chunks of cells, each stopping on its own (adaptive): bounceChunks[b] chunks ran
-  // bounce b, of irChunks, so a late bounce's energy sums fewer chunks than an early one's.
-  std::vector<int> bounceChunks;
-  int irChunks = 0;
-  double traceMs = 0, mergeMs = 0, dsMs = 0, irMs = 0, publishedMs = 0;
-  bool irSkipped = false;
-  int channels = 1;
-  double threshold = 0;                 // the adaptive stop's threshold (0: adaptive off)
-  int64_t transportBytes = 0, visibilityBytes = 0, peakRssBytes = 0;
 };
 
 // What a running bake has done so far, readable from any thread (the progress callback's view).
