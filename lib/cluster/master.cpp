@@ -19,6 +19,7 @@
 #include "core/sysinfo.h"
 #include "envmap/envmap.h"
 #include "io/pprt_file.h"
+#include "progressive/scheduler.h"
 #include "sphere/cells.h"
 #include "transport/transport_file.h"
 #include "device/cl_device.h"
@@ -58,7 +59,7 @@ struct Meter {
   double overheadMs = 0, tasks = 0;  // task round trips beyond the worker's compute
 };
 
-class Master {
+class Master final : public LevelBackend {
 public:
   explicit Master(Context& c) : c_(c), link_(c.world, c.opt.maxMessageBytes), W_(c.size - 1) {
     info_.resize(size_t(c.size));
@@ -224,11 +225,11 @@ private:
     return fut.get();
   }
 
-  void waitJob() {
-    if (!job_.valid()) return;
-    while (job_.wait_for(std::chrono::milliseconds(2)) != std::future_status::ready) pump();
+  // A level's shading (V2: the master's DS+IR job), pumping meanwhile: the workers keep being heard.
+  void wait(std::future<void>& job) override {
+    while (job.wait_for(std::chrono::milliseconds(2)) != std::future_status::ready) pump();
     try {
-      job_.get();
+      job.get();
     } catch (const std::exception& e) {
       fatal(std::string("rank 0 (the master) failed in DS+IR of level ") + std::to_string(jobLevel_) + ": " + e.what());
     }
@@ -714,7 +715,7 @@ private:
   }
 
   // Before the last level: both modes' times from the earlier levels (sparsity of I, costs).
-  void forecast(LevelRun& run, std::shared_ptr<const Visibility> parent) {
+  void forecast(LevelRun& run, const Visibility* parent) {
     std::vector<LevelShape> earlier;
     {
       std::lock_guard<std::mutex> g(pubLock_);
@@ -768,108 +769,121 @@ private:
     return lastT_;
   }
 
+  // Levels first..R through the level scheduler (progressive/scheduler.h), this class its backend:
+  // each level traced in a distributed pass, then shaded in V1's passes or by V2's job on the
+  // master's device (while the workers trace the next level), published by the writer thread.
   void levels(int first) {
-    const int R = c_.opt.maxLevel;
-    std::shared_ptr<const Visibility> parent;
-    for (int r = first; r <= R; ++r) {
-      LevelRun run;
-      run.level = r;
-      run.startMs = c_.now();
-      if (r == R) forecast(run, parent);
-
-      // Trace pass: vertex ranges, the parent level's rows with each for ray reuse.
-      PassStat tp;
-      tp.name = "trace";
-      tp.level = r;
-      std::vector<VisPart> parts;
-      double visBytes = 0;
-      PartitionRule rule{c_.opt.taskFactor, c_.opt.taskMin, 64};
-      std::vector<Range> plan = planTasks(nv_, W_, rule);
-      parts.reserve(plan.size());
-      const bool withParent = parent && c_.bake.reuseRays;
-      runPass(
-          tp, plan, c_.opt.shuffleSeed ? c_.opt.shuffleSeed + uint64_t(r) : 0,
-          [&](size_t i) {
-            Task t;
-            t.h.kind = kTrace;
-            t.h.level = uint32_t(r);
-            t.h.a = plan[i].begin;
-            t.h.b = plan[i].end;
-            t.h.flags = withParent ? uint32_t(kWithParent) : 0u;
-            if (withParent) {
-              ByteWriter w;
-              writeParentRows(w, *parent, plan[i].begin, plan[i].end);
-              t.payload = w.take();
-            }
-            return t;
-          },
-          [&](size_t i, int, const Header& h, Bytes& p) {
-            ByteReader rd(p, "trace result");
-            VisPart part = readPart(rd);
-            if (part.begin != plan[i].begin || part.end != plan[i].end) fail(PPRT_ERROR_INVALID_ARGUMENT, "wrong range");
-            visBytes += double(p.size());
-            {
-              std::lock_guard<std::mutex> g(fitLock_);
-              fitTrace_.add(double(part.end - part.begin) * double(cellCount(r)), h.z, h.x);
-            }
-            parts.push_back(std::move(part));
-          },
-          "tracing");
-      const double asmStart = c_.now();
-      auto vis = std::make_shared<Visibility>(runPumping([&] { return assembleVisibility(parts, nv_, r); }));
-      c_.interval(r, "assemble", 0, asmStart, c_.now());
-      run.traceEndMs = c_.now();
-      run.rep = levelReportOf(*vis, c_.channels, c_.bake.adaptive ? c_.bake.threshold : 0.0);
-      run.rep.traceMs = tp.endMs - tp.startMs;
-      run.passes.push_back(tp);
-      run.shape = shapeOf(*vis, run.rep, visBytes);
-
-      // The master's previous job (V2 DS+IR of level r-1) publishes before this level does.
-      waitJob();
-      std::string mode = c_.opt.mode == "v1" ? "V1" : "V2";
-      if (r == R) mode = decide(run, *vis);
-      run.mode = mode;
-      const size_t idx = addRun(run);
-      if (mode == "V2") {
-        // V2: DS + IR of this level on the master's device while the workers trace the next level.
-        jobLevel_ = r;
-        job_ = std::async(std::launch::async, [this, vis, r, idx] {
-          const double s = c_.now();
-          LevelReport rep;
-          {
-            std::lock_guard<std::mutex> g(pubLock_);
-            rep = levelRuns_[idx].rep;
-          }
-          std::shared_ptr<Transport> t = shadeVisibility(dev_, *c_.scene, *vis, bakeOptions(r), c_.channels, rep, {});
-          c_.interval(r, "master-ir", 0, s, c_.now());
-          std::vector<float> host(t->floatCount());
-          t->read(host.data());
-          {
-            std::lock_guard<std::mutex> g(pubLock_);
-            LevelRun& L = levelRuns_[idx];
-            L.rep = rep;
-            L.masterMs = c_.now() - s;
-            estimateBounces(L.shape, rep);
-            // Before the last level the workers trace the next level meanwhile; where ranks share
-            // cores that slows this job down: the fit keeps the time it would take alone.
-            const double share = r < c_.opt.maxLevel ? contention() : 1.0;
-            std::lock_guard<std::mutex> f(fitLock_);
-            fitDs_.add(1, double(nv_) * double(vis->cells), rep.dsMs * share);
-            if (!rep.irSkipped && L.shape.chunkBounces > 0)
-              fitIrMaster_.add(L.shape.chunkBounces, L.shape.nnz * c_.channels * L.shape.chunkBounces, rep.irMs * share);
-          }
-          publish(idx, std::move(host), t);
-        });
-      } else {
-        std::vector<float> T0 = dsPass(idx, *vis);
-        std::vector<float> T = v1Ir(idx, *vis, std::move(T0));
-        publish(idx, std::move(T), nullptr);
-      }
-      parent = vis;
-    }
-    waitJob();
+    LevelPlan plan;
+    plan.first = first;
+    plan.last = c_.opt.maxLevel;
+    runLevels(*this, plan);
     waitWriter();
     afterRun();
+  }
+
+  // The trace pass: vertex ranges, the parent level's rows with each for ray reuse.
+  std::shared_ptr<Visibility> trace(int r, const Visibility* parent) override {
+    const int R = c_.opt.maxLevel;
+    LevelRun& run = tracedRun_;
+    run = LevelRun();
+    run.level = r;
+    run.startMs = c_.now();
+    if (r == R) forecast(run, parent);
+
+    PassStat tp;
+    tp.name = "trace";
+    tp.level = r;
+    std::vector<VisPart> parts;
+    double visBytes = 0;
+    PartitionRule rule{c_.opt.taskFactor, c_.opt.taskMin, 64};
+    std::vector<Range> plan = planTasks(nv_, W_, rule);
+    parts.reserve(plan.size());
+    const bool withParent = parent && c_.bake.reuseRays;
+    runPass(
+        tp, plan, c_.opt.shuffleSeed ? c_.opt.shuffleSeed + uint64_t(r) : 0,
+        [&](size_t i) {
+          Task t;
+          t.h.kind = kTrace;
+          t.h.level = uint32_t(r);
+          t.h.a = plan[i].begin;
+          t.h.b = plan[i].end;
+          t.h.flags = withParent ? uint32_t(kWithParent) : 0u;
+          if (withParent) {
+            ByteWriter w;
+            writeParentRows(w, *parent, plan[i].begin, plan[i].end);
+            t.payload = w.take();
+          }
+          return t;
+        },
+        [&](size_t i, int, const Header& h, Bytes& p) {
+          ByteReader rd(p, "trace result");
+          VisPart part = readPart(rd);
+          if (part.begin != plan[i].begin || part.end != plan[i].end) fail(PPRT_ERROR_INVALID_ARGUMENT, "wrong range");
+          visBytes += double(p.size());
+          {
+            std::lock_guard<std::mutex> g(fitLock_);
+            fitTrace_.add(double(part.end - part.begin) * double(cellCount(r)), h.z, h.x);
+          }
+          parts.push_back(std::move(part));
+        },
+        "tracing");
+    const double asmStart = c_.now();
+    auto vis = std::make_shared<Visibility>(runPumping([&] { return assembleVisibility(parts, nv_, r); }));
+    c_.interval(r, "assemble", 0, asmStart, c_.now());
+    run.traceEndMs = c_.now();
+    run.rep = levelReportOf(*vis, c_.channels, c_.bake.adaptive ? c_.bake.threshold : 0.0);
+    run.rep.traceMs = tp.endMs - tp.startMs;
+    run.passes.push_back(tp);
+    run.shape = shapeOf(*vis, run.rep, visBytes);
+    return vis;
+  }
+
+  // The level traced last (tracedRun_) is shaded: in V1's passes here, or by V2's job on the
+  // master's device, which the scheduler waits for (wait) after the next level's trace.
+  std::future<void> shade(int r, const std::shared_ptr<Visibility>& vis) override {
+    const int R = c_.opt.maxLevel;
+    LevelRun run = std::move(tracedRun_);
+    std::string mode = c_.opt.mode == "v1" ? "V1" : "V2";
+    if (r == R) mode = decide(run, *vis);
+    run.mode = mode;
+    const size_t idx = addRun(run);
+    if (mode == "V2") {
+      // V2: DS + IR of this level on the master's device while the workers trace the next level.
+      jobLevel_ = r;
+      return std::async(std::launch::async, [this, vis, r, idx] {
+        const double s = c_.now();
+        LevelReport rep;
+        {
+          std::lock_guard<std::mutex> g(pubLock_);
+          rep = levelRuns_[idx].rep;
+        }
+        std::shared_ptr<Transport> t = shadeVisibility(dev_, *c_.scene, *vis, bakeOptions(r), c_.channels, rep, {});
+        c_.interval(r, "master-ir", 0, s, c_.now());
+        std::vector<float> host(t->floatCount());
+        t->read(host.data());
+        {
+          std::lock_guard<std::mutex> g(pubLock_);
+          LevelRun& L = levelRuns_[idx];
+          L.rep = rep;
+          L.masterMs = c_.now() - s;
+          estimateBounces(L.shape, rep);
+          // Before the last level the workers trace the next level meanwhile; where ranks share
+          // cores that slows this job down: the fit keeps the time it would take alone.
+          const double share = r < c_.opt.maxLevel ? contention() : 1.0;
+          std::lock_guard<std::mutex> f(fitLock_);
+          fitDs_.add(1, double(nv_) * double(vis->cells), rep.dsMs * share);
+          if (!rep.irSkipped && L.shape.chunkBounces > 0)
+            fitIrMaster_.add(L.shape.chunkBounces, L.shape.nnz * c_.channels * L.shape.chunkBounces, rep.irMs * share);
+        }
+        publish(idx, std::move(host), t);
+      });
+    }
+    std::vector<float> T0 = dsPass(idx, *vis);
+    std::vector<float> T = v1Ir(idx, *vis, std::move(T0));
+    publish(idx, std::move(T), nullptr);
+    std::promise<void> done;
+    done.set_value();
+    return done.get_future();
   }
 
   // V1's DS pass: vertex ranges with their masks and horizon lists; DS rows back into T0.
@@ -1331,7 +1345,7 @@ private:
   int resumedFrom_ = -1;
   bool diagnosing_ = false, stopping_ = false;
   std::mutex printLock_, pubLock_;
-  std::future<void> job_;
+  LevelRun tracedRun_;  // the level trace() returned last, until shade() takes it
   std::shared_future<void> writer_;
   std::mutex writerLock_;
   int writtenLevel_ = -1;
