@@ -1,11 +1,15 @@
 // Progressive bakes: ray reuse across levels, per-level publication and cancel, overlap, equality
-// with a one-shot bake, checkpoints and resume.
+// with a one-shot bake, checkpoints and resume; the level scheduler's order of work.
 #include <catch2/catch.hpp>
 
+#include <algorithm>
 #include <cstring>
 #include <filesystem>
+#include <future>
+#include <mutex>
 
 #include "progressive/checkpoint.h"
+#include "progressive/scheduler.h"
 #include "sphere/cells.h"
 #include "support.h"
 #include "transport/bake.h"
@@ -174,4 +178,91 @@ TEST_CASE("resume after a cancelled bake continues from the last checkpoint with
   CHECK(restarted.resumedFromLevel == 0);
   std::vector<float> c = readAll(*restarted.transport);
   CHECK(std::memcmp(c.data(), b.data(), c.size() * sizeof(float)) == 0);
+}
+
+namespace {
+
+// A backend that records what the scheduler asks of it; shading runs on a thread of its own (as
+// the cluster's V2 job does) when deferred.
+class RecordingBackend final : public LevelBackend {
+public:
+  explicit RecordingBackend(bool deferred) : deferred_(deferred) {}
+  std::shared_ptr<Visibility> trace(int level, const Visibility* parent) override {
+    auto v = std::make_shared<Visibility>();
+    v->level = level;
+    std::lock_guard<std::mutex> g(lock_);
+    events.push_back("T" + std::to_string(level) + "<" + (parent ? std::to_string(parent->level) : "-"));
+    return v;
+  }
+  std::future<void> shade(int level, const std::shared_ptr<Visibility>& vis) override {
+    record("S" + std::to_string(level) + "=" + std::to_string(vis->level));
+    auto publish = [this, level] { record("P" + std::to_string(level)); };
+    if (deferred_) return std::async(std::launch::async, publish);
+    publish();
+    std::promise<void> done;
+    done.set_value();
+    return done.get_future();
+  }
+  void wait(std::future<void>& shading) override {
+    shading.get();
+    record("W");
+  }
+  void checkpoint(int level, const std::shared_ptr<const Visibility>&) override { record("C" + std::to_string(level)); }
+  std::vector<std::string> events;
+
+private:
+  void record(const std::string& e) {
+    std::lock_guard<std::mutex> g(lock_);
+    events.push_back(e);
+  }
+  bool deferred_;
+  std::mutex lock_;
+};
+
+}  // namespace
+
+TEST_CASE("the level scheduler traces with the parent's rays and publishes in level order", "[progressive]") {
+  SECTION("shading done when shade returns") {
+    RecordingBackend b(false);
+    LevelPlan plan;
+    plan.first = 0;
+    plan.last = 2;
+    std::shared_ptr<Visibility> last = runLevels(b, plan);
+    REQUIRE(last->level == 2);
+    CHECK(b.events == std::vector<std::string>{"T0<-", "S0=0", "P0", "C0", "T1<0", "W", "S1=1", "P1", "C1", "T2<1",
+                                               "W", "S2=2", "P2", "W"});
+  }
+  SECTION("deferred shading: the next level is traced meanwhile, shaded after the previous publishes") {
+    RecordingBackend b(true);
+    LevelPlan plan;
+    plan.first = 1;
+    plan.last = 2;
+    plan.resumed = std::make_shared<Visibility>();
+    plan.resumed->level = 0;
+    runLevels(b, plan);
+    std::vector<std::string> e = b.events;
+    auto at = [&e](const std::string& s) { return std::find(e.begin(), e.end(), s) - e.begin(); };
+    REQUIRE(e.size() == 9);
+    CHECK(e.front() == "T1<0");  // resumed: level 0's rays are reused
+    CHECK(at("P1") < at("S2=2"));
+    CHECK(at("S1=1") < at("T2<1"));
+    CHECK(at("C1") < at("T2<1"));
+    CHECK(e.back() == "W");
+  }
+  SECTION("trace ahead: every level traced once, from its parent, and shaded in order") {
+    RecordingBackend b(false);
+    LevelPlan plan;
+    plan.first = 0;
+    plan.last = 3;
+    plan.traceAhead = true;
+    runLevels(b, plan);
+    std::vector<std::string> e = b.events;
+    auto at = [&e](const std::string& s) { return std::find(e.begin(), e.end(), s) - e.begin(); };
+    for (int r = 0; r <= 3; ++r) {
+      const std::string t = "T" + std::to_string(r) + "<" + (r ? std::to_string(r - 1) : "-");
+      CHECK(std::count(e.begin(), e.end(), t) == 1);
+      CHECK(at(t) < at("S" + std::to_string(r) + "=" + std::to_string(r)));
+      if (r > 0) CHECK(at("P" + std::to_string(r - 1)) < at("S" + std::to_string(r) + "=" + std::to_string(r)));
+    }
+  }
 }
