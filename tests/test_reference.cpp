@@ -14,8 +14,8 @@
 #include "engine_device.h"
 #include "support.h"
 #include "transport/bake.h"
-#include "transport/cl_device.h"
 #include "api_util.h"
+#include "device/cl_device.h"
 #include "tools/pprt_tools.h"
 #include "tools/reference.h"
 

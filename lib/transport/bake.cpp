@@ -1,62 +1,19 @@
+// DS and IR of one level on the device (docs/design.md, "DS and IR on the device").
 #include "transport/bake.h"
 
 #include <algorithm>
 #include <cstring>
-#include <future>
-#include <nlohmann/json.hpp>
 #include <sys/mman.h>
 
 #include "core/sysinfo.h"
-#include "io/pprt_file.h"
-#include "progressive/checkpoint.h"
+#include "device/opencl.h"
 #include "sphere/cells.h"
+#include "transport/launch.h"
 #include "visibility/visibility.h"
 
 namespace pprt {
 
 namespace {
-
-// Owns one cl_mem.
-struct ClBuffer {
-  cl_mem mem = nullptr;
-  ClBuffer() = default;
-  ClBuffer(cl_context ctx, cl_mem_flags flags, size_t bytes, void* host = nullptr) {
-    cl_int s = CL_SUCCESS;
-    if (bytes == 0) {
-      // An empty input: a placeholder so the kernel still gets a valid argument.
-      flags &= ~cl_mem_flags(CL_MEM_USE_HOST_PTR | CL_MEM_COPY_HOST_PTR);
-      host = nullptr;
-    }
-    mem = clCreateBuffer(ctx, flags, std::max<size_t>(bytes, 16), host, &s);
-    checkCL(s, "clCreateBuffer");
-  }
-  ~ClBuffer() {
-    if (mem) clReleaseMemObject(mem);
-  }
-  ClBuffer(const ClBuffer&) = delete;
-  ClBuffer& operator=(const ClBuffer&) = delete;
-};
-
-// Read-only input that the device reads in place where it can (PoCL: no copy).
-template <typename T>
-cl_mem inputBuffer(cl_context ctx, const std::vector<T>& v, ClBuffer& owner) {
-  new (&owner) ClBuffer(ctx, CL_MEM_READ_ONLY | CL_MEM_USE_HOST_PTR, v.size() * sizeof(T),
-                        const_cast<T*>(v.data()));
-  return owner.mem;
-}
-
-inline void setArgs(cl_kernel, cl_uint) {}
-template <typename A, typename... Rest>
-void setArgs(cl_kernel k, cl_uint index, const A& a, const Rest&... rest) {
-  checkCL(clSetKernelArg(k, index, sizeof(A), &a), "clSetKernelArg");
-  setArgs(k, index + 1, rest...);
-}
-
-size_t roundUp(size_t n, size_t m) { return (n + m - 1) / m * m; }
-
-// Fixed work-group sizes: PoCL compiles a work-group function per size on first use.
-constexpr size_t kDsGroup = 64;
-constexpr size_t kRowGroup = 64;
 
 // Anonymous pages, zero until written, released on destruction (bytes 0: none).
 class ZeroPages {
@@ -114,8 +71,8 @@ struct IrBuffers {
       q1.reset(new ClBuffer(ctx, zeroFlags, chunkBytes, zeros1->data()));
       q2.reset(new ClBuffer(ctx, zeroFlags, chunkBytes, zeros2->data()));
       if (!cpu) {
-        zeroBuffer(q, q1->mem, chunkBytes);
-        zeroBuffer(q, q2->mem, chunkBytes);
+        zeroBuffer(q, q1->get(), chunkBytes);
+        zeroBuffer(q, q2->get(), chunkBytes);
       }
       bytes = chunkBytes;
     } else {
@@ -124,14 +81,14 @@ struct IrBuffers {
         if (written[slot] && !rows[slot]) stale.push_back(slot);
       const size_t rowBytes = size_t(width) * sizeof(float);
       if (stale.size() > slots / 8) {  // many: one fill of everything beats a command per row
-        zeroBuffer(q, q1->mem, chunkBytes);
-        zeroBuffer(q, q2->mem, chunkBytes);
+        zeroBuffer(q, q1->get(), chunkBytes);
+        zeroBuffer(q, q2->get(), chunkBytes);
       } else {
         for (uint32_t slot : stale)
           for (uint32_t ch = 0; ch < channels; ++ch) {
             const size_t offset = (size_t(ch) * slots + slot) * rowBytes;
-            zeroBuffer(q, q1->mem, rowBytes, offset);
-            zeroBuffer(q, q2->mem, rowBytes, offset);
+            zeroBuffer(q, q1->get(), rowBytes, offset);
+            zeroBuffer(q, q2->get(), rowBytes, offset);
           }
       }
     }
@@ -140,160 +97,6 @@ struct IrBuffers {
 };
 
 std::shared_ptr<IrBuffers> newIrBuffers() { return std::make_shared<IrBuffers>(); }
-
-Transport::Transport(std::shared_ptr<ClDevice> dev, uint32_t v, uint32_t lvl, uint32_t ch)
-    : device(std::move(dev)), vertices(v), cells(uint32_t(cellCount(int(lvl)))), level(lvl), channels(ch) {
-  cl_int s = CL_SUCCESS;
-  const size_t size = std::max<size_t>(bytes(), 16);
-  // PoCL's own allocation: on this VM it reuses the pages the trace just released, which are far
-  // cheaper to touch than fresh ones (measured: transparent huge pages, which take fresh memory,
-  // made pprt_ds 3-4x slower on the bunny at level 4).
-  buffer = clCreateBuffer(device->context(), CL_MEM_READ_WRITE | CL_MEM_ALLOC_HOST_PTR, size, nullptr, &s);
-  checkCL(s, "clCreateBuffer (transport)");
-}
-
-Transport::~Transport() {
-  if (buffer) clReleaseMemObject(buffer);
-}
-
-void Transport::read(float* dst) const {
-  std::lock_guard<std::mutex> g(device->lock());
-  checkCL(clEnqueueReadBuffer(device->queue(), buffer, CL_TRUE, 0, bytes(), dst, 0, nullptr, nullptr),
-          "clEnqueueReadBuffer (transport)");
-}
-
-void Transport::write(const float* src) {
-  std::lock_guard<std::mutex> g(device->lock());
-  checkCL(clEnqueueWriteBuffer(device->queue(), buffer, CL_TRUE, 0, bytes(), src, 0, nullptr, nullptr),
-          "clEnqueueWriteBuffer (transport)");
-}
-
-void Transport::withHostView(const std::function<void(const float*)>& f) const {
-  cl_int s = CL_SUCCESS;
-  void* p = nullptr;
-  {
-    std::lock_guard<std::mutex> g(device->lock());
-    p = clEnqueueMapBuffer(device->queue(), buffer, CL_TRUE, CL_MAP_READ, 0, bytes(), 0, nullptr, nullptr, &s);
-  }
-  checkCL(s, "clEnqueueMapBuffer (transport)");
-  try {
-    f(static_cast<const float*>(p));
-  } catch (...) {
-    std::lock_guard<std::mutex> g(device->lock());
-    clEnqueueUnmapMemObject(device->queue(), buffer, p, 0, nullptr, nullptr);
-    clFinish(device->queue());
-    throw;
-  }
-  std::lock_guard<std::mutex> g(device->lock());
-  checkCL(clEnqueueUnmapMemObject(device->queue(), buffer, p, 0, nullptr, nullptr), "clEnqueueUnmapMemObject");
-  checkCL(clFinish(device->queue()), "clFinish");
-}
-
-int64_t estimateBakeBytes(const SceneData& scene, const BakeOptions& o, double occludedFraction) {
-  // runBake's peak, term by term from what it allocates (checked against the measured peak RSS in
-  // tests/test_memory.cpp). Per level r: T = transport (channels x V x cells floats, one cl_mem);
-  // I = 16 B per occluded ray (OccludedEntry); M = the occlusion mask (V x ceil(cells/32) words);
-  // S = horizon-straddling cell lists; A = the merged IR operator (cols + vals, 8 B per non-zero,
-  // plus rows); C = the IR chunk buffers (3 x channels x V x 64 floats) and energy buffers.
-  // Tracing holds the per-block results, then the merged copy (the join hands blocks back as it
-  // copies them: ~1.15 x (I + A + S) at its peak); DS holds T + M + S + A, then M and S are
-  // released and IR holds T + C + A (the last level's I is released before T is allocated; earlier
-  // levels keep theirs for the next level's reuse, and drop A after IR). A progressive bake also
-  // holds the previous level's transport while it traces, and with overlap traces level r+1 while
-  // level r is shaded.
-  if (o.level < 0 || o.level > kMaxLevel)
-    fail(PPRT_ERROR_INVALID_ARGUMENT, "level must be in 0.." + std::to_string(kMaxLevel));
-  const double nv = double(scene.vertexCount());
-  const double channels = (o.skipGrey && scene.greyAlbedo()) ? 1 : 3;
-  const double f = std::min(1.0, std::max(0.0, occludedFraction));
-  // Rays (cells above the horizon, or all) and straddling cells per vertex, on a sample of the vertices.
-  const size_t total = scene.vertexCount();
-  double referenced = 0;
-  for (size_t v = 0; v < total; ++v)
-    if (scene.referenced.empty() || scene.referenced[v]) referenced += 1;
-  struct Level {
-    double T, I, M, S, A, C, rows, tables;
-  };
-  auto level = [&](int r) {
-    const CellLevel& cl = cellLevel(r);
-    const int64_t cells = cl.count;
-    // About 64k cell classifications per level (a progressive bake estimates every level before
-    // its first is traced; 2^19 per level took ~3.5 ms of the level-0 budget).
-    const size_t samples = size_t(std::max<int64_t>(32, std::min<int64_t>(256, (int64_t(1) << 16) / cells)));
-    const size_t stride = std::max<size_t>(1, total / samples);
-    double sampled = 0, rays = 0, straddle = 0;
-    for (size_t v = 0; v < total && scene.normals.size() >= 3 * total; v += stride) {
-      if (!scene.referenced.empty() && !scene.referenced[v]) continue;
-      Vec3 n(scene.normals[3 * v], scene.normals[3 * v + 1], scene.normals[3 * v + 2]);
-      if (dot(n, n) == 0) continue;
-      sampled += 1;
-      for (int64_t j = 0; j < cells; ++j) {
-        Horizon h = horizonClass(cl, j, n);
-        if (h == Horizon::Straddles) straddle += 1;
-        if (h != Horizon::Below || !o.skipHorizon) rays += 1;
-      }
-    }
-    const double raysPerVertex = sampled > 0 ? rays / sampled : 0.5 * double(cells);
-    const double straddlePerVertex = sampled > 0 ? straddle / sampled : 0;
-    Level L;
-    L.T = channels * nv * double(cells) * 4;
-    const double occludedPerVertex = raysPerVertex * f;
-    L.I = 16 * referenced * occludedPerVertex;
-    L.M = nv * double((cells + 31) / 32) * 4 + 8 * (nv + 1);  // mask + I's row starts
-    L.S = 4 * referenced * straddlePerVertex + 4 * (nv + 1);
-    // A row: 3 (vertex, weight) pairs per front-facing occluded ray (about 3/4 of them), merged by
-    // column; distinct columns saturate at the vertices a point sees, taken as 2% of the mesh.
-    const double pairs = 3 * 0.75 * occludedPerVertex;
-    const double seen = std::max(64.0, 0.02 * nv);
-    const double perRow = pairs > 0 ? seen * (1 - std::exp(-pairs / seen)) : 0;
-    L.rows = pairs > 0 ? referenced : 0;
-    L.A = L.rows * (8 * perRow + 8);
-    L.C = 3 * channels * nv * kIrWidth * 4 + 4 * channels * (L.rows + 2 * nv);
-    L.tables = 408 * double(cells);  // the cached cellLevel tables (with the edge table)
-    return L;
-  };
-  // Embree BVH (high quality: ~160 B per triangle with build scratch), the centred vertices, the
-  // ray origins and near fields (48 B per vertex together); per ray thread, one vertex's cell
-  // results, pairs and pending list.
-  const double cellsR = double(cellCount(o.level));
-  const int threads = std::max(1, o.threads > 0 ? o.threads : hardwareThreads());
-  const double fixed = 160 * double(scene.triangleCount()) + 48 * nv + threads * cellsR * (16 + 4 + 24 * f) + (2 << 20);
-
-  auto tracing = [](const Level& L) { return L.M + 1.15 * (L.I + L.A + L.S); };
-  auto heldVisibility = [](const Level& L) { return L.I; };  // after its level: I only (M, S, A released)
-  // DS holds the mask and the straddle list, and the horizon kernel's vertex per straddle entry
-  // (as big as the list); IR then holds its chunk buffers.
-  auto shadingLast = [](const Level& L) { return L.T + L.A + std::max(L.M + 2 * L.S, L.C); };
-  double peak = 0, tables = 0;
-  if (!o.progressive || o.level == 0) {
-    Level L = level(o.level);
-    tables = L.tables;
-    peak = std::max(tracing(L), shadingLast(L));
-  } else {
-    Level prev{};
-    for (int r = 0; r <= o.level; ++r) {
-      Level L = level(r);
-      tables += L.tables;
-      // Tracing level r: level r-1's I (its rays are reused), its transport and, with overlap,
-      // its IR chunk buffers (level r-1 is shaded meanwhile).
-      double t = tracing(L) + heldVisibility(prev) + prev.T;
-      if (o.overlap != 0 && r > 0) t += prev.C;
-      peak = std::max(peak, t);
-      if (r == o.level) {
-        // The last level: its own I and the previous transport released before it is shaded.
-        peak = std::max(peak, shadingLast(L));
-      } else {
-        peak = std::max(peak, shadingLast(L) + L.I);
-      }
-      prev = L;
-    }
-  }
-  return int64_t(std::min(peak + fixed + tables, 9e18));
-}
-
-namespace {
-
-}  // namespace
 
 std::shared_ptr<Transport> shadeVisibility(const std::shared_ptr<ClDevice>& dev, const SceneData& scene, const Visibility& vis,
                                       const BakeOptions& o, uint32_t channels, LevelReport& rep,
@@ -319,20 +122,23 @@ std::shared_ptr<Transport> shadeDirect(const std::shared_ptr<ClDevice>& dev, con
   cl_context ctx = dev->context();
 
   Timer ds;
-  ClBuffer bNormals, bAlbedo, bCorners, bVector, bMask, bStraddleCells;
-  cl_mem normals = inputBuffer(ctx, scene.normals, bNormals);
-  cl_mem albedo = inputBuffer(ctx, scene.albedo, bAlbedo);
-  cl_mem corners = inputBuffer(ctx, cl.cornersF, bCorners);
+  ClBuffer bNormals = inputBuffer(ctx, scene.normals);
+  cl_mem normals = bNormals.get();
+  ClBuffer bAlbedo = inputBuffer(ctx, scene.albedo);
+  cl_mem albedo = bAlbedo.get();
+  ClBuffer bCorners = inputBuffer(ctx, cl.cornersF);
+  cl_mem corners = bCorners.get();
   // W_j planar (x, y, z planes padded to 16 cells) for pprt_ds's 16-wide loads.
   const uint32_t cellsPadded = uint32_t(roundUp(cells, 16));
   std::vector<float> planarW(size_t(3) * cellsPadded, 0.0f);
   for (uint32_t j = 0; j < cells; ++j)
     for (uint32_t k = 0; k < 3; ++k) planarW[size_t(k) * cellsPadded + j] = cl.vectorIrradianceF[3 * size_t(j) + k];
-  cl_mem vectorIrradiance = inputBuffer(ctx, planarW, bVector);
-  cl_mem mask = inputBuffer(ctx, vis.occludedMask, bMask);
-  cl_mem straddleCells = nullptr;
+  ClBuffer bVector = inputBuffer(ctx, planarW);
+  cl_mem vectorIrradiance = bVector.get();
+  ClBuffer bMask = inputBuffer(ctx, vis.occludedMask);
+  cl_mem mask = bMask.get();
   cl_kernel kds = dev->kernel("pprt_ds");
-  setArgs(kds, 0, t->buffer, cells, nv, channels, normals, albedo, vectorIrradiance, cellsPadded, mask, vis.wordsPerRow);
+  setKernelArgs(kds, 0, t->buffer, cells, nv, channels, normals, albedo, vectorIrradiance, cellsPadded, mask, vis.wordsPerRow);
   // One shape for every level: 64 vertices x one 16-cell group per work-group (PoCL compiles one
   // kernel per shape).
   size_t global[2] = {cellsPadded / 16, roundUp(nv, kDsGroup)};
@@ -355,10 +161,11 @@ std::shared_ptr<Transport> shadeDirect(const std::shared_ptr<ClDevice>& dev, con
     }
   }
   const uint32_t entries = uint32_t(entryCell.size());
-  ClBuffer bEntryVertex;
-  cl_mem straddleVertex = inputBuffer(ctx, entryVertex, bEntryVertex);
-  straddleCells = inputBuffer(ctx, entryCell, bStraddleCells);
-  setArgs(kh, 0, t->buffer, cells, nv, channels, normals, albedo, corners, mask, vis.wordsPerRow, entries,
+  ClBuffer bEntryVertex = inputBuffer(ctx, entryVertex);
+  cl_mem straddleVertex = bEntryVertex.get();
+  ClBuffer bStraddleCells = inputBuffer(ctx, entryCell);
+  cl_mem straddleCells = bStraddleCells.get();
+  setKernelArgs(kh, 0, t->buffer, cells, nv, channels, normals, albedo, corners, mask, vis.wordsPerRow, entries,
           straddleVertex, straddleCells);
   size_t gh = roundUp(std::max<uint32_t>((entries + 15) / 16, 1), kRowGroup), lh = kRowGroup;
   if (entries > 0) checkCL(clEnqueueNDRangeKernel(q, kh, 1, nullptr, &gh, &lh, 0, nullptr, nullptr), "pprt_ds_horizon");
@@ -376,8 +183,8 @@ void addInterreflections(const std::shared_ptr<ClDevice>& dev, const SceneData& 
   std::lock_guard<std::mutex> g(dev->lock());
   cl_command_queue q = dev->queue();
   cl_context ctx = dev->context();
-  ClBuffer bAlbedo;
-  cl_mem albedo = inputBuffer(ctx, scene.albedo, bAlbedo);
+  ClBuffer bAlbedo = inputBuffer(ctx, scene.albedo);
+  cl_mem albedo = bAlbedo.get();
   Timer ir;
   // With the skip switched off (for measurement), every vertex is an IR row, occluded or not, and
   // IR runs even when nothing is occluded.
@@ -419,13 +226,18 @@ void addInterreflections(const std::shared_ptr<ClDevice>& dev, const SceneData& 
   for (uint32_t i = 0; i < nv; ++i) slotOf[order[i]] = i;
   for (uint32_t& c : A.cols) c = slotOf[c];
   for (size_t r = 0; r < A.rows(); ++r) rowSlot[r] = slotOf[A.rowVertex[r]];
-  ClBuffer bRowPtr, bCols, bVals, bRowVertex, bRowSlot, bOrder;
-  cl_mem rowSlotMem = inputBuffer(ctx, rowSlot, bRowSlot);
-  cl_mem orderMem = inputBuffer(ctx, order, bOrder);
-  cl_mem rowPtr = inputBuffer(ctx, A.rowPtr, bRowPtr);
-  cl_mem cols = inputBuffer(ctx, A.cols, bCols);
-  cl_mem vals = inputBuffer(ctx, A.vals, bVals);
-  cl_mem rowVertex = inputBuffer(ctx, A.rowVertex, bRowVertex);
+  ClBuffer bRowSlot = inputBuffer(ctx, rowSlot);
+  cl_mem rowSlotMem = bRowSlot.get();
+  ClBuffer bOrder = inputBuffer(ctx, order);
+  cl_mem orderMem = bOrder.get();
+  ClBuffer bRowPtr = inputBuffer(ctx, A.rowPtr);
+  cl_mem rowPtr = bRowPtr.get();
+  ClBuffer bCols = inputBuffer(ctx, A.cols);
+  cl_mem cols = bCols.get();
+  ClBuffer bVals = inputBuffer(ctx, A.vals);
+  cl_mem vals = bVals.get();
+  ClBuffer bRowVertex = inputBuffer(ctx, A.rowVertex);
+  cl_mem rowVertex = bRowVertex.get();
   const uint32_t rows = uint32_t(A.rows());
   // Chunks of 64 cells; a level of at most 16 cells (level 0) takes the 16-wide kernels, which give
   // the same bits with a quarter of the work (kernels/ir.cl).
@@ -470,25 +282,25 @@ void addInterreflections(const std::shared_ptr<ClDevice>& dev, const SceneData& 
     const uint32_t start = c * chunkWidth, width = std::min<uint32_t>(chunkWidth, cells - start);
     // The chunk of T0 (every vertex, every channel) into P0 in slot order; columns past width are
     // zero (a partial last chunk would otherwise see the previous chunk's columns in its sums).
-    setArgs(kgather, 0, t->buffer, cells, start, width, orderMem, nv, sumRows, p0.mem, rowSums.mem);
+    setKernelArgs(kgather, 0, t->buffer, cells, start, width, orderMem, nv, sumRows, p0.get(), rowSums.get());
     size_t gg = roundUp(sumRows, kRowGroup), lg = kRowGroup;
     checkCL(clEnqueueNDRangeKernel(q, kgather, 1, nullptr, &gg, &lg, 0, nullptr, nullptr), "pprt_gather_chunk");
-    checkCL(clEnqueueReadBuffer(q, rowSums.mem, CL_TRUE, 0, sumRows * sizeof(float), hostEnergy.data(), 0, nullptr,
+    checkCL(clEnqueueReadBuffer(q, rowSums.get(), CL_TRUE, 0, sumRows * sizeof(float), hostEnergy.data(), 0, nullptr,
                                 nullptr),
             "read row sums");
     double e0 = sumSlots(hostEnergy), total = e0;
     rep.bounceEnergy[0] += e0;
     rep.bounceChunks[0] += 1;
-    cl_mem prev = p0.mem, cur = q1.mem, spare = q2.mem;
+    cl_mem prev = p0.get(), cur = q1.get(), spare = q2.get();
     for (int b = 1; b <= o.bounces; ++b) {
       // One launch per channel (see pprt_ir_channel): the stop below still sums all channels.
       size_t gi = roundUp(rows, kRowGroup), li = kRowGroup;
       for (uint32_t ch = 0; ch < channels; ++ch) {
-        setArgs(kir, 0, rowPtr, cols, vals, rowVertex, rows, nv, ch, albedo, prev, cur, t->buffer, cells, start, width,
-                energy.mem, rowSlotMem);
+        setKernelArgs(kir, 0, rowPtr, cols, vals, rowVertex, rows, nv, ch, albedo, prev, cur, t->buffer, cells, start, width,
+                energy.get(), rowSlotMem);
         checkCL(clEnqueueNDRangeKernel(q, kir, 1, nullptr, &gi, &li, 0, nullptr, nullptr), "pprt_ir_channel");
       }
-      checkCL(clEnqueueReadBuffer(q, energy.mem, CL_TRUE, 0, size_t(channels) * rows * sizeof(float),
+      checkCL(clEnqueueReadBuffer(q, energy.get(), CL_TRUE, 0, size_t(channels) * rows * sizeof(float),
                                   hostEnergy.data(), 0, nullptr, nullptr),
               "read IR energy");
       double eb = sumFloats(hostEnergy, size_t(channels) * rows);
@@ -499,7 +311,7 @@ void addInterreflections(const std::shared_ptr<ClDevice>& dev, const SceneData& 
       total += eb;
       // Adaptive stop per chunk: the bounce added less than threshold of this chunk's energy.
       if (o.adaptive && eb <= o.threshold * total) break;
-      cl_mem next = (prev == p0.mem) ? spare : prev;
+      cl_mem next = (prev == p0.get()) ? spare : prev;
       prev = cur;
       cur = next;
     }
@@ -511,303 +323,6 @@ void addInterreflections(const std::shared_ptr<ClDevice>& dev, const SceneData& 
   rep.bounceChunks.resize(size_t(rep.bouncesRun) + 1);
   rep.irChunks = int(nchunks);
   rep.irMs = ir.ms();
-}
-
-namespace {
-
-nlohmann::json levelJson(const LevelReport& r) {
-  nlohmann::json j;
-  j["level"] = r.level;
-  j["cells"] = r.cells;
-  j["rays_traced"] = r.raysTraced;
-  j["rays_reused"] = r.raysReused;
-  j["near_field_rays"] = r.nearFieldRays;
-  j["cells_below_horizon_skipped"] = r.cellsBelowHorizon;
-  j["occluded_rays"] = r.occludedRays;
-  j["back_face_hits"] = r.backFaceHits;
-  double tested = double(r.raysTraced + r.raysReused);
-  j["occluded_fraction"] = tested > 0 ? double(r.occludedRays) / tested : 0.0;
-  j["rows_with_occlusion"] = r.rowsWithOcclusion;
-  j["ir_rows"] = r.irRows;
-  j["ir_nnz_before_merge"] = r.nnzBeforeMerge;
-  j["ir_nnz"] = r.nnz;
-  j["ir_skipped"] = r.irSkipped;
-  j["bounces_run"] = r.bouncesRun;
-  j["bounce_energy"] = r.bounceEnergy;
-  if (r.irChunks > 0) {
-    j["ir_chunks"] = r.irChunks;
-    j["bounce_chunks"] = r.bounceChunks;
-  }
-  std::vector<double> rel;
-  double total = 0;
-  for (double e : r.bounceEnergy) total += e;
-  for (double e : r.bounceEnergy) rel.push_back(total > 0 ? e / total : 0.0);
-  j["bounce_energy_fraction"] = rel;
-  // Stopped by the cap rather than the threshold: estimate what the remaining bounces would add
-  // from the last two (a geometric tail, ratio q = E_b / E_{b-1}).
-  const size_t nb = r.bounceEnergy.size();
-  bool capped = !r.irSkipped && nb >= 2 && total > 0 && r.bounceEnergy[nb - 1] > r.threshold * total;
-  j["stopped_at_bounce_cap"] = capped;
-  // With a single bounce there is no ratio: the next bounce is taken to be as large as the last.
-  double left = capped ? r.bounceEnergy[nb - 1] / total : 0.0;
-  if (capped && nb >= 3 && r.bounceEnergy[nb - 2] > 0) {
-    double q = r.bounceEnergy[nb - 1] / r.bounceEnergy[nb - 2];
-    left = q < 1 ? r.bounceEnergy[nb - 1] * q / (1 - q) / total : -1.0;  // -1: not converging
-  }
-  j["energy_left_fraction_estimate"] = left;
-  j["channels"] = r.channels;
-  j["trace_ms"] = r.traceMs;
-  j["merge_ms"] = r.mergeMs;
-  j["ds_ms"] = r.dsMs;
-  j["ir_ms"] = r.irMs;
-  j["published_ms"] = r.publishedMs;
-  j["transport_bytes"] = r.transportBytes;
-  j["visibility_bytes"] = r.visibilityBytes;
-  j["peak_rss_bytes"] = r.peakRssBytes;
-  return j;
-}
-
-}  // namespace
-
-BakeResult runBake(const std::shared_ptr<ClDevice>& dev, const std::shared_ptr<const SceneData>& scenePtr,
-                   const BakeOptions& o, const BakeCallbacks& cb) {
-  Timer total;
-  const SceneData& scene = *scenePtr;
-  if (o.level < 0 || o.level > kMaxLevel)
-    fail(PPRT_ERROR_INVALID_ARGUMENT, "level must be in 0.." + std::to_string(kMaxLevel));
-  if (o.bounces < 0) fail(PPRT_ERROR_INVALID_ARGUMENT, "bounces must be >= 0");
-  if (!(o.threshold >= 0)) fail(PPRT_ERROR_INVALID_ARGUMENT, "threshold must be >= 0");
-  double budget = o.maxMemory > 0 ? o.maxMemory : 0.8 * double(physicalMemoryBytes());
-  const bool overlap = o.overlap < 0 ? !dev->isCpu() : o.overlap != 0;
-  BakeOptions resolved = o;
-  resolved.overlap = overlap ? 1 : 0;
-  int64_t estimate = estimateBakeBytes(scene, resolved);
-  if (double(estimate) > budget)
-    fail(PPRT_ERROR_OUT_OF_MEMORY, "the bake needs about " + std::to_string(estimate >> 20) + " MiB, above the budget of " +
-                                       std::to_string(int64_t(budget) >> 20) +
-                                       " MiB (max_memory); use a lower level or RGB->grey albedo");
-  const uint32_t channels = (o.skipGrey && scene.greyAlbedo()) ? 1u : 3u;
-  const int threads = o.threads > 0 ? o.threads : dev->threads();
-
-  Timer bvhTimer;
-  SceneBvh bvh(dev->embree(), scene, o.progressive ? RTC_BUILD_QUALITY_MEDIUM : RTC_BUILD_QUALITY_HIGH);
-  double bvhMs = bvhTimer.ms();
-  std::string embreeError = dev->takeEmbreeError();
-  if (!embreeError.empty()) fail(PPRT_ERROR_EMBREE, embreeError);
-
-  BakeResult result;
-  auto trace = [&](int level, const Visibility* previous) {
-    VisibilityOptions vo;
-    vo.level = level;
-    vo.threads = threads;
-    vo.skipHorizon = o.skipHorizon;
-    vo.backFaces = o.backFaces;
-    vo.previous = (o.reuseRays && previous) ? previous : nullptr;
-    vo.keepEntries = level < o.level;  // only a next level reads I's entries
-    // Near fields cost ~30 ms of the 2 cores to find (~50 when this was measured): a one-shot bake
-    // at level 1 does not earn that back (trace 107 -> 141 ms; level 2 broke even, 3 and 4 gain
-    // 6-10%); a progressive bake finds them at level 1 for levels 1 to R.
-    vo.nearField = o.progressive || level >= 2;
-    // Levels before the last keep their freed memory with the allocator for the next level, which
-    // reuses it at once (faulting pages back in cost ~25 ms by level 3); the last level, where the
-    // peak comes, starts by handing back what they left and releases as it goes.
-    vo.releaseMemory = !o.progressive || level == o.level;
-    vo.spatialBlocks = !vo.releaseMemory;
-    if (o.progressive && level == o.level && level > 0) releaseFreedMemory();
-    if (cb.live) {
-      cb.live->raysTraced = 0;
-      vo.raysTraced = &cb.live->raysTraced;
-    }
-    if (cb.onProgress)
-      vo.progress = [&cb, level](int64_t done, int64_t all) { return cb.onProgress(level, "trace", double(done), double(all)); };
-    return std::make_shared<Visibility>(computeVisibility(scene, bvh, vo));
-  };
-
-  std::shared_ptr<Visibility> vis;
-  const bool checkpoints = o.progressive && !o.checkpoint.empty();
-  const uint64_t fingerprint = checkpoints ? checkpointFingerprint(scene, o.skipHorizon, o.backFaces) : 0;
-  int first = o.progressive ? 0 : o.level;
-  if (checkpoints && o.resume) {
-    // The newest intact checkpoint that matches this scene: continue after it, reusing its rays.
-    for (int r = o.level - 1; r >= 0; --r) {
-      Visibility v;
-      if (!readCheckpoint(checkpointPath(o.checkpoint, r), fingerprint, scene.vertexCount(), &v)) continue;
-      bool primsValid = true;
-      for (const OccludedEntry& e : v.entries)
-        if (e.prim != kBackFace && e.prim >= scene.triangleCount()) primsValid = false;
-      if (!primsValid) continue;
-      vis = std::make_shared<Visibility>(std::move(v));
-      first = r + 1;
-      result.resumedFromLevel = r;
-      break;
-    }
-  }
-  std::future<std::shared_ptr<Visibility>> nextVis;
-  std::future<void> checkpointWrite;
-  std::shared_ptr<IrBuffers> irBuffers = o.progressive ? newIrBuffers() : nullptr;
-  for (int level = first; level <= o.level; ++level) {
-    std::shared_ptr<Visibility> previous = vis;
-    if (nextVis.valid()) {
-      vis = nextVis.get();
-    } else {
-      vis = trace(level, previous.get());
-    }
-    previous.reset();
-    if (level == o.level) {
-      // The last level's I is not needed once A is built (no later level reuses its rays): it was
-      // not stored (keepEntries), or, resumed from a checkpoint, is released here.
-      std::vector<OccludedEntry>().swap(vis->entries);
-    }
-    // Overlap: trace level r+1 on the Embree threads while the device shades level r.
-    if (o.progressive && overlap && level < o.level) {
-      std::shared_ptr<Visibility> cur = vis;
-      nextVis = std::async(std::launch::async, [&trace, level, cur] { return trace(level + 1, cur.get()); });
-    }
-    LevelReport rep;
-    rep.level = level;
-    rep.cells = vis->cells;
-    rep.raysTraced = vis->raysTraced;
-    rep.raysReused = vis->raysReused;
-    rep.nearFieldRays = vis->nearFieldRays;
-    rep.cellsBelowHorizon = vis->cellsBelowHorizon;
-    rep.occludedRays = vis->occludedRays;
-    rep.backFaceHits = vis->backFaceHits;
-    rep.rowsWithOcclusion = vis->rowsWithOcclusion;
-    rep.traceMs = vis->traceMs;
-    rep.mergeMs = vis->mergeMs;
-    rep.channels = int(channels);
-    rep.threshold = o.adaptive ? o.threshold : 0.0;
-    rep.visibilityBytes = int64_t(vis->bytes());
-    std::shared_ptr<Transport> t;
-    // The previous level's transport was published (the caller retained it if it wanted it).
-    result.transport.reset();
-    try {
-      t = shadeDirect(dev, scene, *vis, channels, rep);
-      // Only DS reads the occlusion mask and the straddle lists (a next level reuses I's entries).
-      std::vector<uint32_t>().swap(vis->occludedMask);
-      std::vector<uint32_t>().swap(vis->straddleCells);
-      std::vector<uint32_t>().swap(vis->straddleStart);
-      if (level == o.level) releaseFreedMemory();
-      addInterreflections(dev, scene, vis->A, level, o, channels, *t, rep, cb, irBuffers.get());
-      // A is this level's alone (the next level reuses I's entries, not A).
-      vis->A = SparseRows();
-      // The last level, where the peak comes, allocates its own (as a one-shot bake does).
-      if (level + 1 >= o.level) irBuffers.reset();
-      // A level before the last keeps A's pages for the next level's trace, which fills them at
-      // once (returning and faulting them back cost ~7 ms by level 3; the peak comes later, at
-      // the last level, and is unchanged: 384.5 MiB either way).
-      if (level == o.level) releaseFreedMemory();
-    } catch (...) {
-      if (nextVis.valid()) nextVis.wait();
-      throw;
-    }
-    t->bounces = uint32_t(rep.bouncesRun);
-    rep.transportBytes = int64_t(t->bytes());
-    rep.peakRssBytes = peakRssBytes();
-    rep.publishedMs = total.ms();
-    result.levels.push_back(rep);
-    result.transport = t;
-    if (cb.onLevel && !cb.onLevel(t, rep)) {
-      if (nextVis.valid()) nextVis.wait();
-      fail(PPRT_ERROR_CANCELLED, "bake cancelled after level " + std::to_string(level));
-    }
-    if (!o.progressive || level == o.level) break;
-    // Published and not the last: the caller retained it if it wanted it.
-    result.transport.reset();
-    t.reset();
-    // Published: checkpoint this level's rays so a killed bake resumes at level + 1; written while
-    // the next level is traced (it only reads I, as the trace does).
-    if (checkpoints) {
-      if (checkpointWrite.valid()) checkpointWrite.get();
-      std::shared_ptr<const Visibility> done = vis;
-      const std::string path = checkpointPath(o.checkpoint, level);
-      checkpointWrite = std::async(std::launch::async, [done, path, fingerprint] { writeCheckpoint(path, *done, fingerprint); });
-    }
-  }
-  if (checkpointWrite.valid()) checkpointWrite.get();
-  if (checkpoints)
-    for (int r = 0; r < o.level; ++r) std::remove(checkpointPath(o.checkpoint, r).c_str());
-  if (!o.reuseRays) vis.reset();
-
-  nlohmann::json j;
-  j["vertices"] = scene.vertexCount();
-  j["triangles"] = scene.triangleCount();
-  j["input_triangles"] = scene.inputTriangles;
-  j["unreferenced_vertices"] = scene.unreferencedVertices;
-  j["degenerate_triangles"] = scene.degenerateTriangles;
-  j["channels"] = channels;
-  j["grey_albedo"] = scene.greyAlbedo();
-  j["bvh_ms"] = bvhMs;
-  j["threads"] = threads;
-  j["device"] = dev->name();
-  j["options"] = {{"level", o.level},           {"bounces", o.bounces},           {"threshold", o.threshold},
-                  {"progressive", o.progressive}, {"overlap", overlap},           {"skip_horizon", o.skipHorizon},
-                  {"skip_grey", o.skipGrey},     {"skip_unoccluded", o.skipUnoccluded}, {"adaptive", o.adaptive},
-                  {"reuse_rays", o.reuseRays},   {"back_faces", backFaceRuleName(o.backFaces)}};
-  j["overlap_option"] = o.overlap < 0 ? "auto" : (o.overlap ? "on" : "off");
-  j["memory_estimate_bytes"] = estimate;
-  j["resumed_from_level"] = result.resumedFromLevel;
-  j["levels"] = nlohmann::json::array();
-  for (auto& r : result.levels) j["levels"].push_back(levelJson(r));
-  j["total_ms"] = total.ms();
-  j["peak_rss_bytes"] = peakRssBytes();
-  result.reportJson = j.dump(2);
-  if (result.transport) result.transport->report = result.reportJson;
-  return result;
-}
-
-void saveTransport(const Transport& t, const std::string& path) {
-  TransportFile f;
-  f.vertexCount = t.vertices;
-  f.level = t.level;
-  f.cellCount = t.cells;
-  f.channels = t.channels;
-  f.bounces = t.bounces;
-  f.positions = t.positions;
-  f.normals = t.normals;
-  f.triangles = t.triangles;
-  f.report = t.report;
-  // No second copy of the transport in memory.
-  t.withHostView([&](const float* data) {
-    f.transportView = data;
-    f.transportViewCount = t.floatCount();
-    writeTransportFile(path, f);
-  });
-}
-
-void relight(const Transport& t, cl_mem light, size_t lightOffsetFloats, cl_mem out, size_t outOffsetFloats) {
-  ClDevice& dev = *t.device;
-  std::lock_guard<std::mutex> g(dev.lock());
-  cl_context ctx = dev.context();
-  cl_command_queue q = dev.queue();
-  const uint32_t cellsPadded = uint32_t(roundUp(t.cells, 32));
-  ClBuffer planar(ctx, CL_MEM_READ_WRITE, size_t(3) * cellsPadded * sizeof(float));
-  cl_kernel kp = dev.kernel("pprt_light_planar");
-  setArgs(kp, 0, light, uint32_t(lightOffsetFloats), t.cells, planar.mem, cellsPadded);
-  size_t gp = roundUp(cellsPadded, kRowGroup), lp = kRowGroup;
-  checkCL(clEnqueueNDRangeKernel(q, kp, 1, nullptr, &gp, &lp, 0, nullptr, nullptr), "pprt_light_planar");
-  cl_kernel kr = dev.kernel("pprt_relight");
-  setArgs(kr, 0, t.buffer, t.vertices, t.cells, t.channels, planar.mem, cellsPadded, out, uint32_t(outOffsetFloats));
-  size_t gr = roundUp(std::max<uint32_t>(t.vertices, 1), kRowGroup), lr = kRowGroup;
-  checkCL(clEnqueueNDRangeKernel(q, kr, 1, nullptr, &gr, &lr, 0, nullptr, nullptr), "pprt_relight");
-  // The planar buffer is released on return; OpenCL keeps it alive until the kernels finish.
-}
-
-std::vector<float> relightHost(const Transport& t, const std::vector<float>& lightCells) {
-  if (lightCells.size() != size_t(3) * t.cells)
-    fail(PPRT_ERROR_INVALID_ARGUMENT, "light has " + std::to_string(lightCells.size() / 3) + " cells, transport has " +
-                                          std::to_string(t.cells));
-  cl_context ctx = t.device->context();
-  ClBuffer light(ctx, CL_MEM_READ_ONLY | CL_MEM_COPY_HOST_PTR, lightCells.size() * sizeof(float),
-                 const_cast<float*>(lightCells.data()));
-  ClBuffer out(ctx, CL_MEM_WRITE_ONLY, size_t(3) * t.vertices * sizeof(float));
-  relight(t, light.mem, 0, out.mem, 0);
-  std::vector<float> rgb(size_t(3) * t.vertices);
-  std::lock_guard<std::mutex> g(t.device->lock());
-  checkCL(clEnqueueReadBuffer(t.device->queue(), out.mem, CL_TRUE, 0, rgb.size() * sizeof(float), rgb.data(), 0,
-                              nullptr, nullptr),
-          "read relight output");
-  return rgb;
 }
 
 } // namespace pprt
