@@ -1,9 +1,9 @@
 find_package(CLI11 REQUIRED)
-# The CLI uses the public API only (the shared library and include/pprt).
+# The CLI uses the public API only (the shared libraries and include/pprt).
 file(GLOB PPRT_CLI_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/pprt/*.cpp)
 add_executable(pprt_cli ${PPRT_CLI_SOURCES})
 set_target_properties(pprt_cli PROPERTIES OUTPUT_NAME pprt)
-target_link_libraries(pprt_cli PRIVATE pprt CLI11::CLI11 nlohmann_json::nlohmann_json Threads::Threads)
+target_link_libraries(pprt_cli PRIVATE pprt pprt_view CLI11::CLI11 nlohmann_json::nlohmann_json Threads::Threads)
 target_compile_options(pprt_cli PRIVATE ${PPRT_WARNINGS})
 install(TARGETS pprt_cli RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
 if(PPRT_BUILD_CLUSTER AND EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/pprt-cluster/CMakeLists.txt)

@@ -68,3 +68,4 @@ install(TARGETS pprt EXPORT pprtTargets
 if(PPRT_BUILD_CLUSTER AND EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/cluster/CMakeLists.txt)
   add_subdirectory(cluster)
 endif()
+add_subdirectory(view)

@@ -20,6 +20,7 @@ void addBenchCommand(CLI::App& app, std::function<int()>& run);
 void addReferenceCommand(CLI::App& app, std::function<int()>& run);
 void addRenderCommand(CLI::App& app, std::function<int()>& run);
 void addEnvCommand(CLI::App& app, std::function<int()>& run);
+void addViewCommand(CLI::App& app, std::function<int()>& run);
 
 // Set by SIGINT/SIGTERM; progress callbacks return 0 (cancel) once it is set.
 extern std::atomic<bool> interrupted;

@@ -14,6 +14,7 @@ int main(int argc, char** argv) {
   cli::addReferenceCommand(app, run);
   cli::addRenderCommand(app, run);
   cli::addEnvCommand(app, run);
+  cli::addViewCommand(app, run);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
