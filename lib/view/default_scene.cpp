@@ -44,7 +44,7 @@ std::vector<float> graded(float lo, float hi, float fineLo, float fineHi, float 
 }
 
 // A tensor grid over coordinates u x v; point(u, v) gives the position. Wound so that the normal
-// is cross(dP/du, dP/dv) (flip = false) or its opposite.
+// (from the winding) is cross(dP/du, dP/dv) (flip = false) or its opposite.
 template <typename F>
 Geometry grid(const std::vector<float>& us, const std::vector<float>& vs, bool flip, F point) {
   Geometry g;
@@ -118,11 +118,11 @@ Geometry box(float cx, float cz, float half, float height, int n) {
 PPRTError newDefaultScene(PPRTDevice device, PPRTScene* out) {
   constexpr float kWallZ = -1.3f, kFine = 0.035f;
   // Floor (normal +Y): fine under the objects and their shadows (toward -X, -Z), coarse in front.
-  Geometry scene = grid(graded(-3.0f, 3.0f, -1.9f, 1.2f, kFine), graded(kWallZ, 3.0f, kWallZ, 0.7f, kFine), false,
+  Geometry scene = grid(graded(-2.4f, 2.4f, -1.9f, 1.2f, kFine), graded(kWallZ, 2.2f, kWallZ, 0.7f, kFine), true,
                         [](float x, float z) { return std::array<float, 3>{x, 0.0f, z}; });
   scene.paint(0.78f, 0.78f, 0.75f);
   // Backdrop (normal +Z), meeting the floor: fine low down where the shadows reach it.
-  Geometry wall = grid(graded(-3.0f, 3.0f, -1.9f, 1.2f, kFine), graded(0.0f, 2.6f, 0.0f, 1.1f, kFine), false,
+  Geometry wall = grid(graded(-2.4f, 2.4f, -1.9f, 1.2f, kFine), graded(0.0f, 2.0f, 0.0f, 1.1f, kFine), false,
                        [](float x, float y) { return std::array<float, 3>{x, y, kWallZ}; });
   wall.paint(0.85f, 0.84f, 0.80f);
   scene.add(wall);

@@ -110,7 +110,7 @@
     // Frame the mesh as pprt render's default camera does: from 35 degrees azimuth, 25 up.
     mesh.geometry.computeBoundingSphere();
     const s = mesh.geometry.boundingSphere;
-    const dist = (s.radius / Math.sin((camera.fov * Math.PI) / 360)) * 1.05;
+    const dist = (s.radius / Math.sin((camera.fov * Math.PI) / 360)) * 0.8;
     const az = (35 * Math.PI) / 180, el = (25 * Math.PI) / 180;
     controls.target.copy(s.center);
     camera.position.set(
@@ -190,6 +190,7 @@
         const got = await Promise.all(jobs);
         mesh.geometry.attributes.radiance.array.set(got[0].rgb);
         mesh.geometry.attributes.radiance.needsUpdate = true;
+        if (pv.shownLevel < 0) autoExposure(got[0].rgb);
         pv.shownLevel = a;
         if (got.length > 1) {
           meshB.geometry.attributes.radiance.array.set(got[1].rgb);
@@ -211,6 +212,19 @@
     } finally {
       inflight = false;
     }
+  }
+
+  // The first colours set the exposure as pprt's pictures do: the 93rd percentile of the
+  // luminance to 0.55 (here over vertices rather than pixels).
+  function autoExposure(rgb) {
+    const lum = [];
+    for (let i = 0; i < rgb.length; i += 3) lum.push(0.2126 * rgb[i] + 0.7152 * rgb[i + 1] + 0.0722 * rgb[i + 2]);
+    lum.sort((x, y) => x - y);
+    const p = lum[Math.floor(0.93 * (lum.length - 1))];
+    if (!(p > 0)) return;
+    const ev = Math.max(-10, Math.min(10, Math.round(4 * Math.log2(0.55 / p)) / 4));
+    $('exposure').value = String(ev);
+    $('exposure').dispatchEvent(new Event('input'));
   }
 
   // ---- drawing: on demand; the frame after an upload closes that input's latency ----
