@@ -114,6 +114,19 @@ foreach(script ${PPRT_SHELL_DATA_TESTS})
   set_tests_properties(${name}_data PROPERTIES TIMEOUT 900 LABELS data SKIP_RETURN_CODE 77 ENVIRONMENT "${PPRT_SHELL_ENV}")
 endforeach()
 
+# The viewer in a real browser (tests/view/test_view_browser.py): headless Chromium through selenium,
+# with Debian's Python (python3-selenium, python3-pytest: scripts/install-deps.sh). A missing piece
+# fails the test with what to install.
+if(TARGET pprt_cli AND TARGET pprt_view)
+  find_program(PPRT_SYSTEM_PYTHON python3 PATHS /usr/bin NO_DEFAULT_PATH)
+  if(NOT PPRT_SYSTEM_PYTHON)
+    set(PPRT_SYSTEM_PYTHON python3)
+  endif()
+  add_test(NAME view_browser COMMAND ${PPRT_SYSTEM_PYTHON} -m pytest -q -p no:cacheprovider -rs
+    ${CMAKE_CURRENT_SOURCE_DIR}/view/test_view_browser.py)
+  set_tests_properties(view_browser PROPERTIES TIMEOUT 900 LABELS core ENVIRONMENT "${PPRT_SHELL_ENV}")
+endif()
+
 if(PPRT_SANITIZER_EXCLUDED)
   string(REPLACE ";" ", " excluded "${PPRT_SANITIZER_EXCLUDED}")
   message(STATUS "pprt: cases left out of this sanitizer build: ${excluded}")

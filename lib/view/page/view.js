@@ -7,6 +7,9 @@
     errors: [], // uncaught errors and failed requests
     latencies: [], // ms from an input event to the frame after its new colours were uploaded
     serverMs: [], // the server's relight time for each of those inputs (X-PPRT-Relight-Ms)
+    // per input: ms from the input to the response's colours (fetch), to the start of the frame
+    // drawing them (draw) and to the frame after it (total = latencies)
+    breakdown: [],
     state: null,
     shownLevel: -1, // level drawn (left half in split view)
     shownSplitLevel: -1, // level drawn in the right half of the split view
@@ -23,7 +26,7 @@
 
   const $ = (id) => document.getElementById(id);
   const canvas = $('view');
-  const renderer = new THREE.WebGLRenderer({ canvas: canvas, antialias: true, preserveDrawingBuffer: true });
+  const renderer = new THREE.WebGLRenderer({ canvas: canvas, antialias: false, preserveDrawingBuffer: true });
   renderer.setPixelRatio(1);
   renderer.setClearColor(0x202020);
   renderer.autoClear = false;
@@ -202,7 +205,7 @@
         // An input whose colours were overtaken by a newer one is timed when the newest arrive.
         if (t0 !== null) {
           if (dirty && inputT0 === null) inputT0 = t0;
-          else if (!dirty) uploaded.push({ t0: t0, ms: got[0].ms });
+          else if (!dirty) uploaded.push({ t0: t0, ms: got[0].ms, fetch: performance.now() - t0 });
         }
         showStatus();
         requestRender();
@@ -242,6 +245,7 @@
       const d = drawn.shift();
       pv.latencies.push(now - d.t0);
       pv.serverMs.push(d.ms);
+      pv.breakdown.push({ fetch: d.fetch, draw: d.draw, total: now - d.t0 });
     }
     const w = canvas.clientWidth, h = canvas.clientHeight;
     if (canvas.width !== w || canvas.height !== h) renderer.setSize(w, h, false);
@@ -275,7 +279,11 @@
     renderer.setScissorTest(false);
     pv.frames++;
     if (uploaded.length) {
-      while (uploaded.length) drawn.push(uploaded.shift());
+      while (uploaded.length) {
+        const u = uploaded.shift();
+        u.draw = now - u.t0;
+        drawn.push(u);
+      }
       requestRender(); // the next frame: these colours are on screen
     }
     $('latency').textContent = latencyText();
