@@ -13,6 +13,10 @@ PKGS=(
   libcli11-dev libstb-dev nlohmann-json3-dev
   libpng-dev libfreetype-dev fonts-dejavu-core
   python3 python3-dev python3-pip python3-venv python3-matplotlib
+  # pprt view: its HTTP server and three.js; its browser test (tests/view) runs headless Chromium
+  # through selenium with Debian's Python
+  libcpp-httplib-dev libjs-three
+  chromium chromium-driver python3-selenium python3-pytest python3-numpy python3-pil
 )
 SUDO=""
 if [ "$(id -u)" -ne 0 ]; then SUDO="sudo"; fi

@@ -69,13 +69,14 @@ void addDemoCommand(CLI::App& app, std::function<int()>& run) {
       pprt::check(pprtGetBakeReport(bake.get(), &report), dev.get());
       if (!quiet) printBakeReport(report);
 
-      // A picture of the last level, relit under the sky it was baked for.
+      // A picture of the last level, relit under the sky it was baked for, from across the shadows of
+      // its sun (which shines from 34 degrees azimuth).
       const int w = 800, h = 500;
       int64_t nv = pprt::transportInt(t, "vertices", dev.get());
       std::vector<float> rgb(size_t(3 * nv)), image(size_t(3 * w * h)), coverage(size_t(w * h));
       pprt::check(pprtRelight(t.get(), env.get(), rgb.data(), rgb.size()), dev.get());
       PPRTCamera cam{};
-      pprt::check(pprtRenderDefaultCamera(t.get(), 35.0, 25.0, 0.0, 40.0, double(w) / h, &cam), dev.get());
+      pprt::check(pprtRenderDefaultCamera(t.get(), -50.0, 30.0, 0.0, 40.0, double(w) / h, &cam), dev.get());
       pprt::check(pprtRenderImage(t.get(), rgb.data(), rgb.size(), env.get(), &cam, w, h, 2, image.data(), coverage.data()),
                   dev.get());
       double ev = 0;

@@ -20,6 +20,7 @@ if(_m STREQUAL "")
   message(FATAL_ERROR "cannot read pprt's version from ${PPRT_ROOT}/CMakeLists.txt")
 endif()
 set(PPRT_SONAME "libpprt.so.${CMAKE_MATCH_1}")
+set(PPRT_VIEW_SONAME "libpprt_view.so.${CMAKE_MATCH_1}")  # the viewer (pprt.view), next to it
 
 # Parallel jobs for the library build: $CMAKE_BUILD_PARALLEL_LEVEL, else every core.
 if(DEFINED ENV{CMAKE_BUILD_PARALLEL_LEVEL} AND NOT "$ENV{CMAKE_BUILD_PARALLEL_LEVEL}" STREQUAL "")
@@ -34,6 +35,7 @@ endif()
 
 set(PPRT_LIB_BINARY_DIR "${CMAKE_CURRENT_BINARY_DIR}/libpprt-build")
 set(PPRT_STAGED "${CMAKE_CURRENT_BINARY_DIR}/stage/${PPRT_SONAME}")
+set(PPRT_VIEW_STAGED "${CMAKE_CURRENT_BINARY_DIR}/stage/${PPRT_VIEW_SONAME}")
 ExternalProject_Add(libpprt
   SOURCE_DIR "${PPRT_ROOT}"
   BINARY_DIR "${PPRT_LIB_BINARY_DIR}"
@@ -45,10 +47,11 @@ ExternalProject_Add(libpprt
     -DPPRT_BUILD_APPS=OFF
     -DPPRT_BUILD_CLUSTER=OFF
     -DPPRT_WERROR=OFF
-  BUILD_COMMAND ${CMAKE_COMMAND} --build "${PPRT_LIB_BINARY_DIR}" --target pprt --parallel ${PPRT_JOBS}
+  BUILD_COMMAND ${CMAKE_COMMAND} --build "${PPRT_LIB_BINARY_DIR}" --target pprt pprt_view --parallel ${PPRT_JOBS}
   # `cmake -E copy` follows the libpprt.so.N -> libpprt.so.N.M.P symlink: the wheel gets one real file.
   INSTALL_COMMAND ${CMAKE_COMMAND} -E copy "${PPRT_LIB_BINARY_DIR}/lib/${PPRT_SONAME}" "${PPRT_STAGED}"
+          COMMAND ${CMAKE_COMMAND} -E copy "${PPRT_LIB_BINARY_DIR}/lib/view/${PPRT_VIEW_SONAME}" "${PPRT_VIEW_STAGED}"
   BUILD_ALWAYS ON
   USES_TERMINAL_BUILD ON)
 
-install(FILES "${PPRT_STAGED}" DESTINATION pprt)
+install(FILES "${PPRT_STAGED}" "${PPRT_VIEW_STAGED}" DESTINATION pprt)

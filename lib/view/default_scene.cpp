@@ -30,16 +30,32 @@ struct Geometry {
   }
 };
 
-// Coordinates from lo to hi: spacing h on [fineLo, fineHi], growing by 1.35x per step outside it.
+// Coordinates from lo to hi: spacing h on [fineLo, fineHi], growing by 1.35x per step outside it
+// (the last step outside is 0.5..1.5 of its size, so no sliver rows).
 std::vector<float> graded(float lo, float hi, float fineLo, float fineHi, float h) {
-  std::vector<float> left, out;
-  for (float x = fineLo, step = h; x > lo + 0.5f * step; step *= 1.35f) left.push_back(x -= step);
-  left.push_back(lo);
-  out.assign(left.rbegin(), left.rend());
+  std::vector<float> out;
+  if (lo < fineLo) {
+    std::vector<float> left{lo};
+    float x = fineLo, step = h * 1.35f;
+    while (x - step > lo + 0.5f * step) {
+      x -= step;
+      left.push_back(x);
+      step *= 1.35f;
+    }
+    std::sort(left.begin(), left.end());
+    out = left;
+  }
   const int n = std::max(1, int(std::lround((fineHi - fineLo) / h)));
   for (int i = 0; i <= n; ++i) out.push_back(fineLo + (fineHi - fineLo) * float(i) / float(n));
-  for (float x = fineHi, step = h * 1.35f; x < hi - 0.5f * step; step *= 1.35f) out.push_back(x += step);
-  out.push_back(hi);
+  if (hi > fineHi) {
+    float x = fineHi, step = h * 1.35f;
+    while (x + step < hi - 0.5f * step) {
+      x += step;
+      out.push_back(x);
+      step *= 1.35f;
+    }
+    out.push_back(hi);
+  }
   return out;
 }
 
@@ -116,17 +132,17 @@ Geometry box(float cx, float cz, float half, float height, int n) {
 }  // namespace
 
 PPRTError newDefaultScene(PPRTDevice device, PPRTScene* out) {
-  constexpr float kWallZ = -1.3f, kFine = 0.035f;
+  constexpr float kWallZ = -1.3f, kFine = 0.045f;
   // Floor (normal +Y): fine under the objects and their shadows (toward -X, -Z), coarse in front.
-  Geometry scene = grid(graded(-2.4f, 2.4f, -1.9f, 1.2f, kFine), graded(kWallZ, 2.2f, kWallZ, 0.7f, kFine), true,
+  Geometry scene = grid(graded(-2.4f, 2.4f, -1.8f, 1.1f, kFine), graded(kWallZ, 2.2f, kWallZ, 0.6f, kFine), true,
                         [](float x, float z) { return std::array<float, 3>{x, 0.0f, z}; });
-  scene.paint(0.78f, 0.78f, 0.75f);
+  scene.paint(0.72f, 0.72f, 0.70f);
   // Backdrop (normal +Z), meeting the floor: fine low down where the shadows reach it.
-  Geometry wall = grid(graded(-2.4f, 2.4f, -1.9f, 1.2f, kFine), graded(0.0f, 2.0f, 0.0f, 1.1f, kFine), false,
+  Geometry wall = grid(graded(-2.4f, 2.4f, -1.8f, 1.1f, kFine), graded(0.0f, 2.0f, 0.0f, 0.9f, kFine), false,
                        [](float x, float y) { return std::array<float, 3>{x, y, kWallZ}; });
-  wall.paint(0.85f, 0.84f, 0.80f);
+  wall.paint(0.80f, 0.79f, 0.75f);
   scene.add(wall);
-  Geometry ball = sphere(-0.55f, 0.45f, -0.35f, 0.45f, 36, 72);
+  Geometry ball = sphere(-0.55f, 0.45f, -0.35f, 0.45f, 30, 60);
   ball.paint(0.85f, 0.18f, 0.12f);
   scene.add(ball);
   Geometry block = box(0.55f, -0.55f, 0.28f, 0.85f, 10);

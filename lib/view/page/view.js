@@ -110,11 +110,12 @@
     mesh = makeMesh();
     meshB = makeMesh();
     meshB.visible = false;
-    // Frame the mesh as pprt render's default camera does: from 35 degrees azimuth, 25 up.
+    // Frame the mesh from -50 degrees azimuth (about +Y, 0 = from +Z), 30 up: across the shadows
+    // the embedded sky's sun (from 34 degrees azimuth) casts.
     mesh.geometry.computeBoundingSphere();
     const s = mesh.geometry.boundingSphere;
     const dist = (s.radius / Math.sin((camera.fov * Math.PI) / 360)) * 0.8;
-    const az = (35 * Math.PI) / 180, el = (25 * Math.PI) / 180;
+    const az = (-50 * Math.PI) / 180, el = (30 * Math.PI) / 180;
     controls.target.copy(s.center);
     camera.position.set(
       s.center.x + dist * Math.cos(el) * Math.sin(az),

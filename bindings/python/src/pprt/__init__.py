@@ -19,6 +19,7 @@ from ._errors import Cancelled, Error, ErrorCode, library_version
 from ._scene import Scene
 from ._transport import Transport
 from ._lib import library_path
+from ._view import default_scene, view
 
 from ._version import __version__
 
@@ -34,7 +35,9 @@ __all__ = [
     "Transport",
     "bake",
     "default_device",
+    "default_scene",
     "library_path",
     "library_version",
+    "view",
     "__version__",
 ]
