@@ -442,7 +442,9 @@ void routes(httplib::Server& svr, State* s) {
   auto page = [](const char* name, const char* type) {
     return guarded([name, type](const httplib::Request& req, httplib::Response& res) {
       allowOnly(req, {});
-      res.set_content(embeddedPageFile(name), type);
+      const char* body = embeddedPageFile(name);
+      if (!body) throw std::runtime_error(std::string("page file ") + name + " was not embedded");
+      res.set_content(body, type);
     });
   };
   svr.Get("/", page("index.html", "text/html; charset=utf-8"));
@@ -565,6 +567,10 @@ void serve(PPRTDevice device, PPRTScene scene, const PPRTViewOptions& o) {
 
   // Bound before the bake starts, so a port in use is reported at once.
   httplib::Server svr;
+  // A browser keeps up to 6 connections alive, each holding a worker until it times out: room for
+  // a few browsers at once, and idle connections let go soon.
+  svr.new_task_queue = [] { return new httplib::ThreadPool(24); };
+  svr.set_keep_alive_timeout(2);
   routes(svr, &s);
   int port = o.port;
   if (port == 0) port = svr.bind_to_any_port("127.0.0.1");

@@ -4,7 +4,8 @@ server's robustness (malformed requests, port in use, SIGINT).
 
 Run by ctest (tests/CMakeLists.txt, entry view_browser) with $PPRT_BIN and $PPRT_TEST_MESH set.
 Optional: $PPRT_VIEW_MESH (a mesh to view instead; "embedded" for the embedded scene),
-$PPRT_VIEW_LEVEL (last level, default 3), $PPRT_VIEW_SHOTS (a folder: one screenshot per state,
+$PPRT_VIEW_LEVEL (last level, default 3), $PPRT_VIEW_WINDOW (browser window, default 900x600),
+$PPRT_VIEW_SHOTS (a folder: one screenshot per state,
 scripts/view-screenshots.sh), $PPRT_VIEW_LATENCY (a file: the relight latencies measured).
 A missing dependency fails the run with what to install; nothing is skipped.
 """
@@ -44,6 +45,7 @@ PPRT = os.path.join(BIN, "pprt")
 TEST_MESH = os.environ.get("PPRT_TEST_MESH", "")
 LEVEL = int(os.environ.get("PPRT_VIEW_LEVEL", "3"))
 SHOTS = os.environ.get("PPRT_VIEW_SHOTS", "")
+WINDOW = os.environ.get("PPRT_VIEW_WINDOW", "900x600")
 CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
 CHROMEDRIVER = shutil.which("chromedriver") or "/usr/bin/chromedriver"
 THREE = "/usr/share/javascript/three/three.min.js"
@@ -127,7 +129,7 @@ def browser(server):
     opts = webdriver.ChromeOptions()
     opts.binary_location = CHROMIUM
     for a in ("--headless=new", "--enable-unsafe-swiftshader", "--use-angle=swiftshader", "--no-sandbox",
-              "--window-size=900,600", "--hide-scrollbars"):
+              "--window-size=" + WINDOW.replace("x", ","), "--hide-scrollbars"):
         opts.add_argument(a)
     opts.set_capability("goog:loggingPrefs", {"browser": "ALL"})
     d = webdriver.Chrome(service=Service(CHROMEDRIVER), options=opts)
@@ -217,8 +219,8 @@ def test_page_refines_relights_and_splits(server, browser):
     assert (diff[covered] > 12).mean() > 0.02, "level 0 and the last level look the same"
 
     # Turning the light relights without a bake (and turns the background).
-    set_control(d, "rotate", "120", "input")
-    wait_for(lambda: (shown(d) or {}).get("rotate") == 120, "the rotated colours")
+    set_control(d, "rotate", "300", "input")
+    wait_for(lambda: (shown(d) or {}).get("rotate") == 300, "the rotated colours")
     settle(d)
     turned = shot(d, "rotated")
     assert (np.abs(turned - fine).sum(axis=2)[covered] > 12).mean() > 0.05, "rotating the light changed nothing"
@@ -245,13 +247,17 @@ def test_page_refines_relights_and_splits(server, browser):
                  every=0.01)
     lat = js(d, "return window.pprtView.latencies")
     srv = js(d, "return window.pprtView.serverMs")
+    parts = js(d, "return window.pprtView.breakdown")
     assert len(lat) >= 20 and all(x > 0 for x in lat)
-    report = (f"relight latency, median of {len(lat)} rotations: input to screen {statistics.median(lat):.1f} ms, "
-              f"server {statistics.median(srv):.1f} ms (min {min(lat):.1f}, max {max(lat):.1f})")
+    med = statistics.median
+    report = (f"relight latency, median of {len(lat)} rotations: input to screen {med(lat):.1f} ms "
+              f"(min {min(lat):.1f}, max {max(lat):.1f}); of it: input to colours received "
+              f"{med([p['fetch'] for p in parts]):.1f} ms, of which the server's relight {med(srv):.1f} ms; "
+              f"to the start of the frame drawing them {med([p['draw'] for p in parts]):.1f} ms")
     print(report)
     if os.environ.get("PPRT_VIEW_LATENCY"):
         with open(os.environ["PPRT_VIEW_LATENCY"], "a") as f:
-            f.write(report + f"; level {LEVEL}, {st['vertices']} vertices\n")
+            f.write(report + f"; level {LEVEL}, {st['vertices']} vertices, window {WINDOW}\n")
     assert page_errors(d) == []
 
 

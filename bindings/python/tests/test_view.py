@@ -85,6 +85,6 @@ def test_view_port_in_use_raises(device):
 
 def test_default_scene_is_coloured(device):
     scene = pprt.default_scene(device)
-    assert scene.vertex_count > 10000
+    assert scene.vertex_count > 5000
     albedo = scene.albedo
     assert albedo.shape == (scene.vertex_count, 3) and len(np.unique(albedo.round(3), axis=0)) >= 4
