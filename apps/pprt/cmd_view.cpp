@@ -24,9 +24,11 @@ void onUrl(void* user, const char* url) {
   std::printf("pprt view: serving %s (Ctrl-C to stop)\n", url);
   std::fflush(stdout);
   if (!a->noOpen) {
-    // xdg-open returns at once; a missing opener only costs the message.
-    const std::string cmd = "xdg-open '" + std::string(url) + "' >/dev/null 2>&1 &";
-    if (std::system(cmd.c_str()) != 0) std::fprintf(stderr, "pprt view: could not open a browser; open %s\n", url);
+    // In the background: the opener may block until the browser exits. The URL is ours (digits).
+    if (std::system("command -v xdg-open >/dev/null 2>&1") != 0)
+      std::fprintf(stderr, "pprt view: no xdg-open to start a browser; open %s\n", url);
+    else if (std::system(("xdg-open '" + std::string(url) + "' >/dev/null 2>&1 &").c_str()) != 0)
+      std::fprintf(stderr, "pprt view: could not start a browser; open %s\n", url);
   }
 }
 
@@ -78,7 +80,7 @@ void addViewCommand(CLI::App& app, std::function<int()>& run) {
   static ViewArgs a;
   CLI::App* cmd = app.add_subcommand("view", "bake progressively and watch the model relight as it refines, in a browser");
   cmd->add_option("mesh", a.mesh, "input mesh (default: the embedded scene)");
-  cmd->add_option("--env", a.envs, "lights to choose from: .exr/.hdr/.pfm files, constant:R,G,B or sky (default: sky)");
+  cmd->add_option("--env", a.envs, "lights to choose from (the embedded sky is always offered too): .exr/.hdr/.pfm files or constant:R,G,B");
   cmd->add_option("--level", a.level, "last level: 6*4^r directions")->capture_default_str()->check(CLI::Range(0, 7));
   cmd->add_option("--bounces", a.bounces, "IR bounce cap")->capture_default_str()->check(CLI::Range(0, 1000));
   cmd->add_option("--port", a.port, "port on 127.0.0.1 (0: any free port)")->capture_default_str()->check(CLI::Range(0, 65535));

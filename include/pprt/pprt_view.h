@@ -33,8 +33,9 @@ typedef void (*PPRTViewUrlCallback)(void* user, const char* url);
 typedef int (*PPRTViewStopCallback)(void* user);
 
 typedef struct PPRTViewOptions {
-  /* The lights the page offers, committed environments of the scene's device. NULL / 0: the
-   * embedded sky only. names: NULL, or one label per environment (default: its "path"). */
+  /* The lights the page offers, committed environments of the device, and the embedded sky
+   * (added at the end unless one of them is "sky"). envNames: NULL, or one label per environment
+   * (default: its "path"). */
   const PPRTEnvironment* envs;
   const char* const* envNames;
   size_t numEnvs;

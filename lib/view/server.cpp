@@ -528,7 +528,13 @@ void serve(PPRTDevice device, PPRTScene scene, const PPRTViewOptions& o) {
     e->name = (o.envNames && o.envNames[i]) ? o.envNames[i] : path;
     s.envs.push_back(std::move(e));
   }
-  if (s.envs.empty()) {
+  // The embedded sky is always among the choices.
+  bool haveSky = false;
+  for (const auto& e : s.envs) {
+    const char* path = nullptr;
+    haveSky = haveSky || (pprtGetEnvironmentString(e->env, "path", &path) == PPRT_ERROR_NONE && std::string(path) == "sky");
+  }
+  if (!haveSky) {
     auto e = std::make_unique<Env>();
     check(pprtNewEnvironment(device, "sky", &e->env), device);
     check(pprtCommitEnvironment(e->env), device);
