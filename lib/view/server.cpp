@@ -587,7 +587,13 @@ void serve(PPRTDevice device, PPRTScene scene, const PPRTViewOptions& o) {
 
   s.start = Clock::now();
   std::thread baker(runBake, &s);
-  std::thread listener([&svr] { svr.listen_after_bind(); });
+  std::atomic<bool> listenEnded{false};
+  std::thread listener([&svr, &listenEnded] {
+    svr.listen_after_bind();
+    listenEnded = true;
+  });
+  // httplib's stop() does nothing before the listener runs: wait for it, so a stop cannot be lost.
+  while (!svr.is_running() && !listenEnded) std::this_thread::sleep_for(std::chrono::milliseconds(1));
   const std::string url = "http://127.0.0.1:" + std::to_string(port) + "/";
   if (o.onUrl) o.onUrl(o.user, url.c_str());
   while (!(o.shouldStop && o.shouldStop(o.user))) std::this_thread::sleep_for(std::chrono::milliseconds(50));

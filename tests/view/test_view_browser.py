@@ -219,8 +219,8 @@ def test_page_refines_relights_and_splits(server, browser):
     assert (diff[covered] > 12).mean() > 0.02, "level 0 and the last level look the same"
 
     # Turning the light relights without a bake (and turns the background).
-    set_control(d, "rotate", "300", "input")
-    wait_for(lambda: (shown(d) or {}).get("rotate") == 300, "the rotated colours")
+    set_control(d, "rotate", "90", "input")
+    wait_for(lambda: (shown(d) or {}).get("rotate") == 90, "the rotated colours")
     settle(d)
     turned = shot(d, "rotated")
     assert (np.abs(turned - fine).sum(axis=2)[covered] > 12).mean() > 0.05, "rotating the light changed nothing"
@@ -238,8 +238,18 @@ def test_page_refines_relights_and_splits(server, browser):
     assert right > 2 * left + 1.0, f"split view's right half is not level 0 ({right:.2f})"
     set_control(d, "split", False, "change")
 
-    # Latency: >= 20 rotations, each from its input event to the frame after its colours.
-    js(d, "window.pprtView.latencies = []; window.pprtView.serverMs = [];")
+    assert page_errors(d) == []
+
+
+def test_relight_latency(server, browser):
+    """>= 20 rotations, each timed from its input event to the frame after its colours arrived."""
+    d, url = browser, server["url"]
+    d.get(url)
+    wait_for(lambda: not state(url)["bake"]["running"], "the bake to finish")
+    wait_for(lambda: (shown(d) or {}).get("level") == LEVEL, f"level {LEVEL} on screen")
+    settle(d)
+    st = state(url)
+    js(d, "window.pprtView.latencies = []; window.pprtView.serverMs = []; window.pprtView.breakdown = [];")
     for k in range(24):
         angle = 5 + 7 * k
         set_control(d, "rotate", str(angle), "input")
