@@ -14,8 +14,10 @@ file(GLOB PPRT_VIEW_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp)
 add_library(pprt_view SHARED ${PPRT_VIEW_SOURCES} ${PPRT_VIEW_PAGE_CPP})
 target_link_libraries(pprt_view PUBLIC pprt PRIVATE PkgConfig::HTTPLIB nlohmann_json::nlohmann_json Threads::Threads)
 target_compile_options(pprt_view PRIVATE ${PPRT_WARNINGS})
+# Only pprt* symbols are exported (as libpprt: no template instantiations of std or httplib).
+target_link_options(pprt_view PRIVATE -Wl,--version-script=${CMAKE_CURRENT_SOURCE_DIR}/pprt_view.map)
 set_target_properties(pprt_view PROPERTIES VERSION ${PROJECT_VERSION} SOVERSION ${PROJECT_VERSION_MAJOR}
-  CXX_VISIBILITY_PRESET hidden VISIBILITY_INLINES_HIDDEN ON)
+  CXX_VISIBILITY_PRESET hidden VISIBILITY_INLINES_HIDDEN ON LINK_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/pprt_view.map)
 install(TARGETS pprt_view EXPORT pprtTargets
   LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR}
   ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}

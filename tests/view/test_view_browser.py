@@ -225,7 +225,11 @@ def test_page_refines_relights_and_splits(server, browser):
     turned = shot(d, "rotated")
     assert (np.abs(turned - fine).sum(axis=2)[covered] > 12).mean() > 0.05, "rotating the light changed nothing"
 
-    # Split view: left the last level, right level 0, under the same light.
+    # Split view: left the last level, right level 0, under the same light (the sun in front).
+    set_control(d, "rotate", "300", "input")
+    wait_for(lambda: (shown(d) or {}).get("rotate") == 300, "the colours at 300 degrees")
+    settle(d)
+    turned = canvas_image(d)
     set_control(d, "splitLevel", "0", "change")
     set_control(d, "split", True, "change")
     wait_for(lambda: (shown(d) or {}).get("split") == 0, "the split view")
