@@ -166,7 +166,15 @@ PPRTError pprtGetDeviceError(PPRTDevice device, const char** message) {
     std::unique_lock<std::mutex> g;
     if (device) {
       g = std::unique_lock<std::mutex>(device->lock);
-      e = &device->errors[std::this_thread::get_id()];
+      auto it = device->errors.find(std::this_thread::get_id());
+      if (it == device->errors.end() || it->second.code == PPRT_ERROR_NONE) {
+        // Nothing pending: the last message handed out may go, so the map holds only threads
+        // with an error pending or just read.
+        if (it != device->errors.end()) device->errors.erase(it);
+        if (message) *message = nullptr;
+        return PPRT_ERROR_NONE;
+      }
+      e = &it->second;
     }
     const PPRTError code = e->code;
     e->returned.swap(e->message);
