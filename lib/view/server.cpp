@@ -7,10 +7,11 @@
 //   GET /api/mesh                 binary: "PPRTMESH", uint32 vertices, uint32 triangles, float32
 //                                 positions[3V], float32 normals[3V], uint32 triangles[3T] (little endian)
 //   GET /api/radiance?level=R&env=K&rotate=DEG   float32 RGB[3V], relit on the OpenCL device
-//                                 (pprtRelightArray) from the transport kept for level R;
-//                                 header X-PPRT-Relight-Ms: the server's time for it
+//                                 (pprtRelightArray) from the transport kept for level R under
+//                                 light K turned by DEG about +Y (turnedLight below);
+//                                 headers X-PPRT-Relight-Ms (all of it), X-PPRT-Light-Ms (the turn)
 //   GET /api/envmap?env=K         "PPRTENVM", uint32 width, uint32 height, float32 RGB[3 W H]: a lat-long
-//                                 preview (OpenEXR's LatLongMap) of the map's level-5 cell means
+//                                 preview (OpenEXR's LatLongMap) of the map's cell means at the fine level
 // Anything malformed is a 4xx with {"error": "..."}; handlers never let an exception escape.
 #include <algorithm>
 #include <atomic>
