@@ -79,11 +79,15 @@ foreach(src ${PPRT_TEST_SOURCES})
     set_tests_properties(${name}_data PROPERTIES ENVIRONMENT "${env}" TIMEOUT 600 LABELS data SKIP_RETURN_CODE 77)
   endif()
 endforeach()
-# pprt.h must be valid C99 on its own.
+# pprt.h and pprt_view.h must be valid C99 on their own.
 add_library(pprt_api_c99 OBJECT api_c99.c)
 target_include_directories(pprt_api_c99 PRIVATE ${CMAKE_SOURCE_DIR}/include ${CMAKE_BINARY_DIR}/include)
 set_target_properties(pprt_api_c99 PROPERTIES C_STANDARD 99 C_STANDARD_REQUIRED ON C_EXTENSIONS OFF)
 target_compile_options(pprt_api_c99 PRIVATE -Wall -Wextra -pedantic -Werror)
+add_library(pprt_api_view_c99 OBJECT api_view_c99.c)
+target_include_directories(pprt_api_view_c99 PRIVATE ${CMAKE_SOURCE_DIR}/include ${CMAKE_BINARY_DIR}/include)
+set_target_properties(pprt_api_view_c99 PROPERTIES C_STANDARD 99 C_STANDARD_REQUIRED ON C_EXTENSIONS OFF)
+target_compile_options(pprt_api_view_c99 PRIVATE -Wall -Wextra -pedantic -Werror)
 
 # CLI end-to-end and install tests are shell scripts: tests/cli_*.sh make the meshes they bake
 # (pprt-test-mesh, tests/make_mesh.cpp) and belong to the core suite; tests/data/cli_*.sh run on the real data and
