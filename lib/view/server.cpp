@@ -597,13 +597,17 @@ void serve(PPRTDevice device, PPRTScene scene, const PPRTViewOptions& o) {
   while (!svr.is_running() && !listenEnded) std::this_thread::sleep_for(std::chrono::milliseconds(1));
   const std::string url = "http://127.0.0.1:" + std::to_string(port) + "/";
   if (o.onUrl) o.onUrl(o.user, url.c_str());
-  while (!(o.shouldStop && o.shouldStop(o.user))) std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  while (!listenEnded && !(o.shouldStop && o.shouldStop(o.user)))
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  const bool listenFailed = listenEnded;
   // Stop: no new requests, then cancel the level in progress (the bake returns at its next
   // progress check); the published levels' files are already written.
   s.stopping = true;
   svr.stop();
   listener.join();
   baker.join();
+  if (listenFailed)
+    throw Failure(PPRT_ERROR_IO, "the server on 127.0.0.1:" + std::to_string(port) + " stopped accepting connections");
 }
 
 }  // namespace
