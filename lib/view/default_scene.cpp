@@ -142,7 +142,7 @@ PPRTError newDefaultScene(PPRTDevice device, PPRTScene* out) {
                        [](float x, float y) { return std::array<float, 3>{x, y, kWallZ}; });
   wall.paint(0.80f, 0.79f, 0.75f);
   scene.add(wall);
-  Geometry ball = sphere(-0.55f, 0.45f, -0.35f, 0.45f, 30, 60);
+  Geometry ball = sphere(-0.55f, 0.45f, -0.6f, 0.45f, 30, 60);
   ball.paint(0.85f, 0.18f, 0.12f);
   scene.add(ball);
   Geometry block = box(0.55f, -0.55f, 0.28f, 0.85f, 10);

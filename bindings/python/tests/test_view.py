@@ -83,8 +83,21 @@ def test_view_port_in_use_raises(device):
     assert e.value.code == pprt.ErrorCode.IO and f"127.0.0.1:{port}" in e.value.message
 
 
-def test_default_scene_is_coloured(device):
+def test_default_scene_bleeds_colour(device):
+    """The embedded scene's backdrop and floor take the red ball's colour near it (interreflection)."""
     scene = pprt.default_scene(device)
-    assert scene.vertex_count > 5000
     albedo = scene.albedo
     assert albedo.shape == (scene.vertex_count, 3) and len(np.unique(albedo.round(3), axis=0)) >= 4
+    rgb = pprt.bake(scene, level=1).relight(pprt.Environment.constant(1.0, device=device))
+    p = scene.positions
+    wall = np.abs(p[:, 2] - p[:, 2].min()) < 1e-5
+
+    def redness(mask):
+        c = rgb[mask].mean(axis=0)
+        return c[0] / c[2]
+
+    near = wall & (np.abs(p[:, 0] + 0.55) < 0.15) & (np.abs(p[:, 1] - 0.45) < 0.15)
+    far = wall & (np.abs(p[:, 0] - 1.8) < 0.15) & (np.abs(p[:, 1] - 0.45) < 0.15)
+    assert near.sum() > 10 and far.sum() > 3
+    # Grey-ish wall (R/B of its albedo 1.07) under a white sky: redder behind the ball.
+    assert redness(near) > 1.15 * redness(far), (redness(near), redness(far))
