@@ -7,10 +7,11 @@
 //   GET /api/mesh                 binary: "PPRTMESH", uint32 vertices, uint32 triangles, float32
 //                                 positions[3V], float32 normals[3V], uint32 triangles[3T] (little endian)
 //   GET /api/radiance?level=R&env=K&rotate=DEG   float32 RGB[3V], relit on the OpenCL device
-//                                 (pprtRelightArray) from the transport kept for level R;
-//                                 header X-PPRT-Relight-Ms: the server's time for it
+//                                 (pprtRelightArray) from the transport kept for level R under
+//                                 light K turned by DEG about +Y (turnedLight below);
+//                                 headers X-PPRT-Relight-Ms (all of it), X-PPRT-Light-Ms (the turn)
 //   GET /api/envmap?env=K         "PPRTENVM", uint32 width, uint32 height, float32 RGB[3 W H]: a lat-long
-//                                 preview (OpenEXR's LatLongMap) of the map's level-5 cell means
+//                                 preview (OpenEXR's LatLongMap) of the map's cell means at the fine level
 // Anything malformed is a 4xx with {"error": "..."}; handlers never let an exception escape.
 #include <algorithm>
 #include <atomic>
@@ -596,13 +597,17 @@ void serve(PPRTDevice device, PPRTScene scene, const PPRTViewOptions& o) {
   while (!svr.is_running() && !listenEnded) std::this_thread::sleep_for(std::chrono::milliseconds(1));
   const std::string url = "http://127.0.0.1:" + std::to_string(port) + "/";
   if (o.onUrl) o.onUrl(o.user, url.c_str());
-  while (!(o.shouldStop && o.shouldStop(o.user))) std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  while (!listenEnded && !(o.shouldStop && o.shouldStop(o.user)))
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  const bool listenFailed = listenEnded;
   // Stop: no new requests, then cancel the level in progress (the bake returns at its next
   // progress check); the published levels' files are already written.
   s.stopping = true;
   svr.stop();
   listener.join();
   baker.join();
+  if (listenFailed)
+    throw Failure(PPRT_ERROR_IO, "the server on 127.0.0.1:" + std::to_string(port) + " stopped accepting connections");
 }
 
 }  // namespace
