@@ -1,5 +1,5 @@
-// The bake: DS (OpenCL) and IR (OpenCL) on top of visibility, one level or progressively 0..R, and
-// the device-side transport it publishes. Relighting lives here too (it reads the same buffer).
+// The bake: DS (OpenCL) and IR (OpenCL) on top of visibility, one level or progressively 0..R
+// (runBake), publishing each level's transport (transport/transport.h).
 #pragma once
 #include <atomic>
 #include <CL/cl.h>
@@ -12,6 +12,7 @@
 #include "scene/scene.h"
 #include "device/cl_device.h"
 #include "progressive/level_report.h"
+#include "transport/transport.h"
 #include "visibility/visibility.h"
 
 namespace pprt {
@@ -39,29 +40,6 @@ struct BakeOptions {
   double maxMemory = 0;  // bytes; 0 = 80% of physical memory
   std::string checkpoint;  // progressive: prefix of per-level checkpoints (empty: none)
   bool resume = false;     // progressive: start after the last valid checkpoint
-};
-
-// A level's transport on the device, with the geometry it belongs to (for relighting and files).
-class Transport {
-public:
-  Transport(std::shared_ptr<ClDevice> device, uint32_t vertices, uint32_t level, uint32_t channels);
-  ~Transport();
-  Transport(const Transport&) = delete;
-  Transport& operator=(const Transport&) = delete;
-
-  std::shared_ptr<ClDevice> device;
-  cl_mem buffer = nullptr;  // channels * vertices * cells floats, [channel][vertex][cell]
-  uint32_t vertices = 0, cells = 0, level = 0, channels = 1, bounces = 0;
-  std::vector<float> positions, normals;
-  std::vector<uint32_t> triangles;
-  std::string report;  // JSON
-
-  size_t floatCount() const { return size_t(channels) * vertices * cells; }
-  size_t bytes() const { return floatCount() * sizeof(float); }
-  void read(float* dst) const;           // blocking copy to host
-  void write(const float* src);          // blocking copy from host
-  // Maps the buffer for reading (zero-copy on CPU devices), calls f, unmaps.
-  void withHostView(const std::function<void(const float*)>& f) const;
 };
 
 // What a running bake has done so far, readable from any thread (the progress callback's view).
@@ -109,12 +87,5 @@ BakeResult runBake(const std::shared_ptr<ClDevice>& device, const std::shared_pt
 
 // Peak memory a bake at this level is expected to need (transport, I, A, IR chunk buffers), bytes.
 int64_t estimateBakeBytes(const SceneData& scene, const BakeOptions& options, double occludedFraction = 0.25);
-
-// Writes the transport as a .pprt file (atomically), straight from the mapped device buffer.
-void saveTransport(const Transport& t, const std::string& path);
-
-// radiance[3 v + c] = sum_j T[c'][v][j] L[j][c], on the device.
-void relight(const Transport& t, cl_mem light, size_t lightOffsetFloats, cl_mem out, size_t outOffsetFloats);
-std::vector<float> relightHost(const Transport& t, const std::vector<float>& lightCells);
 
 } // namespace pprt

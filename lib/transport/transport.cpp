@@ -1,9 +1,9 @@
-// A level's transport on the device: its buffer, host views, the .pprt writer and relighting.
+#include "transport/transport.h"
+
 #include <algorithm>
 
 #include "device/opencl.h"
 #include "sphere/cells.h"
-#include "transport/bake.h"
 #include "transport/launch.h"
 #include "transport/transport_file.h"
 
