@@ -318,6 +318,7 @@ TEST_CASE("auto-exposure, text and argument errors", "[render][api]") {
   CHECK(pprtDrawImageText(img.data(), 200, 40, 150, 30, 24, "clipped", 0, 0, 0, nullptr, nullptr) == PPRT_ERROR_NONE);
   CHECK(pprtDrawImageText(img.data(), 200, 40, 0, 0, 16, "tab\there", 0, 0, 0, nullptr, nullptr) ==
         PPRT_ERROR_INVALID_ARGUMENT);
+  pprt_test::errorMessage(nullptr);  // the query returns the first pending error: take the tab's
   CHECK(pprtDrawImageText(img.data(), 200, 40, 0, 0, 16, "bad \xff byte", 0, 0, 0, nullptr, nullptr) ==
         PPRT_ERROR_INVALID_ARGUMENT);
   CHECK(pprt_test::errorMessage(nullptr).find("UTF-8") != std::string::npos);
@@ -325,6 +326,7 @@ TEST_CASE("auto-exposure, text and argument errors", "[render][api]") {
   {
     // A missing font is an I/O error naming the file, not a caption silently left out.
     const std::string font = pprt_test::tempDir() + "/no-such-font.ttf";
+    pprt_test::errorMessage(nullptr);  // the too-small size's error is pending
     setenv("PPRT_FONT", font.c_str(), 1);
     const PPRTError e = pprtDrawImageText(nullptr, 0, 0, 0, 0, 16, "x", 0, 0, 0, &tw, &th);
     const std::string message = pprt_test::errorMessage(nullptr);
