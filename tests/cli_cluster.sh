@@ -3,7 +3,7 @@
 # 2-core machine): the result equals the single-node bake for v1, v2 and auto (and for any task
 # order, tiny messages and blocks); the broadcast/zlib round trip; a failing worker (bad task,
 # OpenCL error, hung, killed) ends the job with a message naming the rank, within a bounded time;
-# --resume continues from the levels already written and still equals the single-node bake.
+# --resume continues after the newest checkpoint (as the single node) and still equals the single-node bake.
 set -euo pipefail
 trap 'echo "cli_cluster.sh: failed at line $LINENO: $BASH_COMMAND" >&2' ERR
 pprt="$PPRT_BIN/pprt"
@@ -105,12 +105,27 @@ same kill.pprt ../ref.pprt
 # A level file the master was writing when it was killed is a stale temporary; the rerun removes it.
 if ls | grep -q '\.tmp\.'; then ls; fail "the resumed run left the killed run's temporary files"; fi
 cd ..
-# The failed bad-task run left levels 0 and 1, intact; --resume finishes it with the same answer.
+# The failed bad-task run left levels 0 and 1, intact, and their checkpoints (the single node's
+# scheme: the output's name + .L{r}.ckpt); --resume continues after level 1's, reusing its rays,
+# with the same answer, and removes the checkpoints once complete.
 test -s fault.L0.pprt && test -s fault.L1.pprt || fail "completed levels were not kept"
+test -s fault.pprt.L0.ckpt && test -s fault.pprt.L1.ckpt || { ls; fail "completed levels were not checkpointed"; }
 test ! -e fault.pprt || fail "a failed run left a final output"
 same fault.L1.pprt ref.L1.pprt
 mpi scene.ply "${opts[@]}" --mode v2 -o fault.pprt --resume
 same fault.pprt ref.pprt
 grep -q '"resumed_from_level": 1' fault.report.json || fail "resume did not start after level 1"
+python3 -c "
+import json
+a = json.load(open('fault.report.json'))['levels']; b = json.load(open('v2.report.json'))['levels']
+assert [L['level'] for L in a] == [2], [L['level'] for L in a]
+assert b[2]['rays_reused'] > 0 and a[0]['rays_reused'] == b[2]['rays_reused'], (a[0]['rays_reused'], b[2]['rays_reused'])
+assert a[0]['rays_traced'] == b[2]['rays_traced']" || fail "the resumed level 2 did not reuse level 1's checkpointed rays"
+if ls | grep -q '^fault\.pprt\..*\.ckpt'; then ls; fail "checkpoints left after the resumed run completed"; fi
+if ls | grep -q '^v[12]z*\.pprt\..*\.ckpt'; then ls; fail "checkpoints left after a complete run"; fi
+# A --resume after a complete run: nothing to do, the output unchanged.
+mpi scene.ply --max-level 2 --bounces 8 --heartbeat-timeout 20 --mode v2 -o fault.pprt --resume > again.log
+grep -q "nothing to do" again.log || { cat again.log; fail "a resume after a complete run did work"; }
+same fault.pprt ref.pprt
 if ls | grep -q '\.tmp'; then fail "a temporary file was left behind"; fi
 echo "cli_cluster: all checks passed"

@@ -24,11 +24,14 @@ int Master::run() {
   setupMs_ = c_.now();
   graceUntil_ = 0;
   calibrate();
-  int first = resumeLevel();
+  ckptFingerprint_ = checkpointFingerprint(*c_.scene, c_.bake.skipHorizon, c_.bake.backFaces);
+  std::shared_ptr<Visibility> resumed;
+  int first = resumeLevel(&resumed);
   if (first > c_.opt.maxLevel) {
     log("resume: every level 0..%d is already there; nothing to do\n", c_.opt.maxLevel);
+    removeCheckpoints(c_.opt.output, c_.opt.maxLevel);
   } else {
-    levels(first);
+    levels(first, std::move(resumed));
   }
   finish();
   return 0;
@@ -47,22 +50,76 @@ bool Master::validLevelFile(const std::string& path, int level) const {
   }
 }
 
-int Master::resumeLevel() {
+int Master::resumeLevel(std::shared_ptr<Visibility>* resumed) {
   if (!c_.opt.resume) return 0;
-  int first = 0;
-  while (first <= c_.opt.maxLevel && validLevelFile(levelPath(c_.opt.output, first), first)) ++first;
-  if (first > 0) {
-    resumedFrom_ = first - 1;
-    log("resume: levels 0..%d found intact in %s; continuing at level %d (its rays traced afresh)\n", first - 1,
-        levelPath(c_.opt.output, first - 1).c_str(), first);
-    if (first > c_.opt.maxLevel && !validLevelFile(c_.opt.output, c_.opt.maxLevel)) {
-      TransportFile f = readTransportFile(levelPath(c_.opt.output, c_.opt.maxLevel));
+  const int R = c_.opt.maxLevel;
+  int intact = 0;  // level files 0..intact-1 are there, whole and of this scene and options
+  while (intact <= R && validLevelFile(levelPath(c_.opt.output, intact), intact)) ++intact;
+  if (intact > R) {
+    // A complete run: every level is there (the output too, or copied here from the last level's).
+    resumedFrom_ = R;
+    if (!validLevelFile(c_.opt.output, R)) {
+      TransportFile f = readTransportFile(levelPath(c_.opt.output, R));
       writeTransportFile(c_.opt.output, f);
     }
-  } else {
-    log("resume: no intact level file matching this scene and options; starting at level 0\n");
+    return R + 1;
   }
-  return first;
+  // The single node's scheme: after the newest intact checkpoint that matches the scene, reusing its
+  // rays; it counts only where its level's file (and those before) are intact.
+  Visibility v;
+  const int r = readNewestCheckpoint(c_.opt.output, std::min(intact, R), ckptFingerprint_, *c_.scene, &v);
+  if (r < 0) {
+    log("resume: no intact checkpoint matching this scene and options; starting at level 0\n");
+    return 0;
+  }
+  resumedFrom_ = r;
+  *resumed = std::make_shared<Visibility>(std::move(v));
+  log("resume: levels 0..%d found intact; continuing at level %d from %s (its rays reused)\n", r, r + 1,
+      checkpointPath(c_.opt.output, r).c_str());
+  return r + 1;
+}
+
+// Written once level r's file is: by whichever of this and writeLevel comes second.
+void Master::checkpoint(int r, const std::shared_ptr<const Visibility>& vis) {
+  std::lock_guard<std::mutex> g(ckptLock_);
+  ckptPending_[r] = vis;
+  int written;
+  {
+    std::lock_guard<std::mutex> p(pubLock_);
+    written = writtenLevel_;
+  }
+  startCheckpointsLocked(written);
+}
+
+void Master::startCheckpointsLocked(int written) {
+  while (!ckptPending_.empty() && ckptPending_.begin()->first <= written) {
+    const int r = ckptPending_.begin()->first;
+    std::shared_ptr<const Visibility> vis = std::move(ckptPending_.begin()->second);
+    ckptPending_.erase(ckptPending_.begin());
+    std::shared_future<void> before = ckptWrite_;
+    const std::string path = checkpointPath(c_.opt.output, r);
+    const uint64_t fingerprint = ckptFingerprint_;
+    ckptWrite_ = std::async(std::launch::async, [before, vis, path, fingerprint] {
+                   if (before.valid()) before.wait();
+                   writeCheckpoint(path, *vis, fingerprint);
+                 }).share();
+  }
+}
+
+void Master::waitCheckpoint() {
+  std::shared_future<void> w;
+  {
+    std::lock_guard<std::mutex> g(ckptLock_);
+    ckptPending_.clear();  // a level not written by now is not checkpointed
+    w = ckptWrite_;
+  }
+  if (!w.valid()) return;
+  while (w.wait_for(std::chrono::milliseconds(2)) != std::future_status::ready) pump();
+  try {
+    w.get();
+  } catch (const std::exception& e) {
+    fatal(std::string("rank 0 (the master) could not write a checkpoint: ") + e.what());
+  }
 }
 
 BakeOptions Master::bakeOptions(int level) const {
@@ -80,12 +137,16 @@ size_t Master::addRun(const LevelRun& run) {
 // Levels first..R through the level scheduler (progressive/scheduler.h), this class its backend:
 // each level traced in a distributed pass, then shaded in V1's passes or by V2's job on the
 // master's device (while the workers trace the next level), published by the writer thread.
-void Master::levels(int first) {
+void Master::levels(int first, std::shared_ptr<Visibility> resumed) {
   LevelPlan plan;
   plan.first = first;
   plan.last = c_.opt.maxLevel;
+  plan.resumed = std::move(resumed);
   runLevels(*this, plan);
   waitWriter();
+  // Complete: the checkpoints are no longer needed.
+  waitCheckpoint();
+  removeCheckpoints(c_.opt.output, c_.opt.maxLevel);
   afterRun();
 }
 

@@ -11,6 +11,7 @@
 #include <cstdio>
 #include <deque>
 #include <fstream>
+#include <map>
 #include <future>
 #include <nlohmann/json.hpp>
 #include <thread>
@@ -24,6 +25,7 @@
 #include "device/cl_device.h"
 #include "envmap/envmap.h"
 #include "io/pprt_file.h"
+#include "progressive/checkpoint.h"
 #include "progressive/scheduler.h"
 #include "sphere/cells.h"
 #include "transport/transport_file.h"
@@ -187,7 +189,17 @@ private:
 
   bool validLevelFile(const std::string& path, int level) const;
 
-  int resumeLevel();
+  // --resume, the single node's scheme (progressive/checkpoint.h): after the newest intact checkpoint
+  // that matches the scene (its level files 0..r intact too), reusing its rays (*resumed); R + 1
+  // when every level file is already there (nothing to do); else 0.
+  int resumeLevel(std::shared_ptr<Visibility>* resumed);
+
+  // Level r (not the last) is published: its rays are checkpointed once its level file is written
+  // (writeLevel), in a thread of their own, so a resume never skips a level whose file is missing.
+  void checkpoint(int r, const std::shared_ptr<const Visibility>& vis) override;
+  // ckptLock_ held: writes the pending checkpoints of levels <= written, after the one in flight.
+  void startCheckpointsLocked(int written);
+  void waitCheckpoint();
 
   BakeOptions bakeOptions(int level) const;
 
@@ -196,7 +208,8 @@ private:
   // Levels first..R through the level scheduler (progressive/scheduler.h), this class its backend:
   // each level traced in a distributed pass, then shaded in V1's passes or by V2's job on the
   // master's device (while the workers trace the next level), published by the writer thread.
-  void levels(int first);
+  // resumed: level first-1's checkpointed rays, or null.
+  void levels(int first, std::shared_ptr<Visibility> resumed);
 
   // The trace pass: vertex ranges, the parent level's rows with each for ray reuse.
   std::shared_ptr<Visibility> trace(int r, const Visibility* parent) override;
@@ -244,6 +257,11 @@ private:
   LevelRun tracedRun_;  // the level trace() returned last, until shade() takes it
   std::shared_future<void> writer_;
   std::mutex writerLock_;
+  // Checkpoints (prefix: the output, as the CLI's): the level waiting for its file, the write in flight.
+  uint64_t ckptFingerprint_ = 0;
+  std::mutex ckptLock_;
+  std::map<int, std::shared_ptr<const Visibility>> ckptPending_;  // level -> its rays, file not written yet
+  std::shared_future<void> ckptWrite_;
   int writtenLevel_ = -1;
   std::mutex fitLock_;
   uint64_t pendingBcastRaw_ = 0;

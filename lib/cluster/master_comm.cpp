@@ -18,6 +18,13 @@ void Master::fatal(const std::string& msg) {
   // A level being written completes (atomically) before the job ends, if it does so soon.
   std::shared_future<void> w = currentWriter();
   if (w.valid()) w.wait_for(std::chrono::seconds(30));
+  // And the checkpoint being written, so the resume finds it whole (not a stale temporary).
+  std::shared_future<void> ck;
+  {
+    std::unique_lock<std::mutex> g(ckptLock_, std::try_to_lock);
+    if (g.owns_lock()) ck = ckptWrite_;
+  }
+  if (ck.valid()) ck.wait_for(std::chrono::seconds(30));
   int done = -1;
   {
     std::lock_guard<std::mutex> g(pubLock_);

@@ -79,6 +79,11 @@ void Master::writeLevel(size_t idx, const LevelRun& snapshot, const std::vector<
     writtenLevel_ = std::max(writtenLevel_, r);
   }
   {
+    // Level r's rays, if the scheduler checkpointed them before its file was written.
+    std::lock_guard<std::mutex> g(ckptLock_);
+    startCheckpointsLocked(r);
+  }
+  {
     std::lock_guard<std::mutex> g(fitLock_);
     fitPublish_.add(1, double(T.size()) * 4, written - s);
   }

@@ -160,4 +160,23 @@ bool readCheckpoint(const std::string& path, uint64_t fingerprint, size_t vertex
   return true;
 }
 
+int readNewestCheckpoint(const std::string& prefix, int before, uint64_t fingerprint, const SceneData& scene,
+                         Visibility* vis) {
+  for (int r = before - 1; r >= 0; --r) {
+    Visibility v;
+    if (!readCheckpoint(checkpointPath(prefix, r), fingerprint, scene.vertexCount(), &v)) continue;
+    bool primsValid = true;
+    for (const OccludedEntry& e : v.entries)
+      if (e.prim != kBackFace && e.prim >= scene.triangleCount()) primsValid = false;
+    if (!primsValid) continue;
+    *vis = std::move(v);
+    return r;
+  }
+  return -1;
+}
+
+void removeCheckpoints(const std::string& prefix, int before) {
+  for (int r = 0; r < before; ++r) std::remove(checkpointPath(prefix, r).c_str());
+}
+
 } // namespace pprt

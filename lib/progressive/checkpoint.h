@@ -18,5 +18,12 @@ uint64_t checkpointFingerprint(const SceneData& scene, bool skipHorizon, BackFac
 void writeCheckpoint(const std::string& path, const Visibility& vis, uint64_t fingerprint);
 // True and fills vis (level, cells, rowStart, entries) when the file exists, is intact and matches.
 bool readCheckpoint(const std::string& path, uint64_t fingerprint, size_t vertexCount, Visibility* vis);
+// The resume of both backends (the single-node bake, the cluster master): the newest level r <
+// before whose checkpoint under prefix is intact, matches and names only the scene's triangles;
+// fills vis and returns r, or -1 when there is none.
+int readNewestCheckpoint(const std::string& prefix, int before, uint64_t fingerprint, const SceneData& scene,
+                         Visibility* vis);
+// A complete bake: its checkpoints of levels 0..before-1 are no longer needed.
+void removeCheckpoints(const std::string& prefix, int before);
 
 } // namespace pprt

@@ -34,18 +34,12 @@ public:
     p.last = o_.level;
     p.traceAhead = o_.progressive && overlap;
     if (!checkpoints_ || !o_.resume) return p;
-    for (int r = o_.level - 1; r >= 0; --r) {
-      Visibility v;
-      if (!readCheckpoint(checkpointPath(o_.checkpoint, r), fingerprint_, scene_.vertexCount(), &v)) continue;
-      bool primsValid = true;
-      for (const OccludedEntry& e : v.entries)
-        if (e.prim != kBackFace && e.prim >= scene_.triangleCount()) primsValid = false;
-      if (!primsValid) continue;
-      p.resumed = std::make_shared<Visibility>(std::move(v));
-      p.first = r + 1;
-      result_.resumedFromLevel = r;
-      break;
-    }
+    Visibility v;
+    const int r = readNewestCheckpoint(o_.checkpoint, o_.level, fingerprint_, scene_, &v);
+    if (r < 0) return p;
+    p.resumed = std::make_shared<Visibility>(std::move(v));
+    p.first = r + 1;
+    result_.resumedFromLevel = r;
     return p;
   }
 
@@ -128,8 +122,7 @@ public:
   // The bake is complete: its checkpoints are no longer needed.
   void finish() {
     if (checkpointWrite_.valid()) checkpointWrite_.get();
-    if (checkpoints_)
-      for (int r = 0; r < o_.level; ++r) std::remove(checkpointPath(o_.checkpoint, r).c_str());
+    if (checkpoints_) removeCheckpoints(o_.checkpoint, o_.level);
   }
 
 private:
