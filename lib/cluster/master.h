@@ -1,5 +1,6 @@
 // The master (rank 0), docs/cluster.md: hands out tasks on demand, joins results, runs V2's DS+IR,
-// drives V1's broadcasts and bounces, publishes every level (T.L{r}.pprt, atomically), watches the
+// drives V1's broadcasts and bounces, publishes every level (T.L{r}.pprt, atomically) and
+// checkpoints it (T.pprt.L{r}.ckpt, the single node's, for --resume), watches the
 // workers, and writes the timeline, the per-level publication table and the threshold model's
 // report. One class; its methods are defined by concept: master.cpp (the levels, as the level
 // scheduler's backend), master_comm.cpp (the link, heartbeats, task passes, broadcasts),

@@ -23,7 +23,9 @@ public:
   // Waits for shade()'s future, and rethrows what it threw (a backend that must keep serving its
   // peers while it waits overrides this).
   virtual void wait(std::future<void>& shading) { shading.get(); }
-  // Level `level` (not the last) is published: keep what a resumed bake needs to continue after it.
+  // Level `level` (not the last) is shaded: keep what a resumed bake needs to continue after it
+  // (progressive/checkpoint.h), off the critical path. Called once shade() returned; a backend
+  // whose publication completes later (the cluster master's writer thread) writes it once it has.
   virtual void checkpoint(int level, const std::shared_ptr<const Visibility>& vis) {
     (void)level;
     (void)vis;
