@@ -36,7 +36,7 @@ bool Master::compressBroadcast(const Bytes& data, int kind) {
   return autoCompress_[kind] == 1;
 }
 
-// PoCL compiles each kernel's work-group function on its first launch (~0.1 s each): done once here
+// PoCL compiles each kernel's work-group function on its first launch: done once here
 // through shadeVisibility on a 64-vertex piece of the scene, so level 0 is not charged for it.
 void Master::warmUpKernels() {
   const size_t n = std::min<size_t>(64, nv_);

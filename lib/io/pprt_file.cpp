@@ -104,8 +104,8 @@ uint32_t crc(const void* data, size_t bytes) {
 
 // The temporary being written; errors name the target (what the user asked for). Written with
 // O_DIRECT where the file system allows it, from an aligned staging buffer: the data goes to the
-// disk without first filling newly allocated page-cache pages, which cost ~6 us each on this VM
-// (a 208 MiB write took 0.38 s buffered, 0.12-0.2 s direct). Elsewhere (tmpfs) it is buffered.
+// disk without first filling newly allocated page-cache pages, each of which costs a page fault
+// and a clear. Elsewhere (tmpfs) it is buffered.
 class OutFile {
 public:
   OutFile(const std::string& tmp, const std::string& target) : target_(target) {

@@ -36,8 +36,8 @@ int64_t estimateBakeBytes(const SceneData& scene, const BakeOptions& o, double o
   auto level = [&](int r) {
     const CellLevel& cl = cellLevel(r);
     const int64_t cells = cl.count;
-    // About 64k cell classifications per level (a progressive bake estimates every level before
-    // its first is traced; 2^19 per level took ~3.5 ms of the level-0 budget).
+    // About 64k cell classifications per level: a progressive bake estimates every level before its
+    // first is traced, so the estimate must stay small against level 0's time.
     const size_t samples = size_t(std::max<int64_t>(32, std::min<int64_t>(256, (int64_t(1) << 16) / cells)));
     const size_t stride = std::max<size_t>(1, total / samples);
     double sampled = 0, rays = 0, straddle = 0;

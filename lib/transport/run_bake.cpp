@@ -51,13 +51,12 @@ public:
     vo.backFaces = o_.backFaces;
     vo.previous = (o_.reuseRays && previous) ? previous : nullptr;
     vo.keepEntries = level < o_.level;  // only a next level reads I's entries
-    // Near fields cost ~30 ms of the 2 cores to find (~50 when this was measured): a one-shot bake
-    // at level 1 does not earn that back (trace 107 -> 141 ms; level 2 broke even, 3 and 4 gain
-    // 6-10%); a progressive bake finds them at level 1 for levels 1 to R.
+    // Finding near fields has a fixed cost that a one-shot bake at level 1 does not earn back (the
+    // saving grows with the rays per vertex); a progressive bake finds them once for levels 1 to R.
     vo.nearField = o_.progressive || level >= 2;
     // Levels before the last keep their freed memory with the allocator for the next level, which
-    // reuses it at once (faulting pages back in cost ~25 ms by level 3); the last level, where the
-    // peak comes, starts by handing back what they left and releases as it goes.
+    // reuses it at once (cheaper than faulting fresh pages in); the last level, where the peak
+    // comes, starts by handing back what they left and releases as it goes.
     vo.releaseMemory = !o_.progressive || level == o_.level;
     vo.spatialBlocks = !vo.releaseMemory;
     if (o_.progressive && level == o_.level && level > 0) releaseFreedMemory();
@@ -93,8 +92,8 @@ public:
     // The last level, where the peak comes, allocates its own (as a one-shot bake does).
     if (level + 1 >= o_.level) irBuffers_.reset();
     // A level before the last keeps A's pages for the next level's trace, which fills them at
-    // once (returning and faulting them back cost ~7 ms by level 3; the peak comes later, at
-    // the last level, and is unchanged: 384.5 MiB either way).
+    // once (cheaper than returning and faulting them back; the peak comes later, at the last
+    // level, so keeping them does not raise it).
     if (level == o_.level) releaseFreedMemory();
     t->bounces = uint32_t(rep.bouncesRun);
     rep.transportBytes = int64_t(t->bytes());

@@ -13,9 +13,8 @@ Transport::Transport(std::shared_ptr<ClDevice> dev, uint32_t v, uint32_t lvl, ui
     : device(std::move(dev)), vertices(v), cells(uint32_t(cellCount(int(lvl)))), level(lvl), channels(ch) {
   cl_int s = CL_SUCCESS;
   const size_t size = std::max<size_t>(bytes(), 16);
-  // PoCL's own allocation: on this VM it reuses the pages the trace just released, which are far
-  // cheaper to touch than fresh ones (measured: transparent huge pages, which take fresh memory,
-  // made pprt_ds 3-4x slower on the bunny at level 4).
+  // PoCL's own allocation: it reuses the pages the trace just released, which are far cheaper to
+  // touch than fresh ones (transparent huge pages, which take fresh memory, slow the DS pass).
   buffer = clCreateBuffer(device->context(), CL_MEM_READ_WRITE | CL_MEM_ALLOC_HOST_PTR, size, nullptr, &s);
   checkCL(s, "clCreateBuffer (transport)");
 }

@@ -287,7 +287,8 @@ void runBake(State* s) {
 // at a finer level: each fine cell's mean lands in the coarse cell holding its turned centre,
 // weighted by its solid angle. Unturned this is the exact projection (fine cells nest in coarse
 // ones, as pprtProjectEnvironment's levels do); turned, cell edges are off by up to a fine cell.
-// Re-projecting the map (commit + pprtProjectEnvironment) for every angle would cost ~100 ms.
+// Re-projecting the map (commit + pprtProjectEnvironment) for every angle would cost a pass over
+// every pixel of the map per input, far more than re-binning the fine cells.
 std::vector<float> turnedLight(const Env& env, int fineLevel, int level, double rotate) {
   const CellTable& f = cells(fineLevel);
   const int64_t count = int64_t(6) << (2 * level);
