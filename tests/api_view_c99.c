@@ -4,6 +4,7 @@
 int pprt_api_view_c99_check(void);
 int pprt_api_view_c99_check(void) {
   PPRTViewOptions options;
+  const char* message = NULL;
   pprtViewOptionsDefaults(&options);
-  return options.level;
+  return options.level + (int)pprtGetViewError(&message);
 }

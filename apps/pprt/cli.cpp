@@ -1,4 +1,5 @@
 #include "cli.h"
+#include "pprt/pprt_view.h"
 
 #include <unistd.h>
 
@@ -92,6 +93,12 @@ pprt::DeviceRef openDevice(const std::string& deviceSelector) {
   if (!deviceSelector.empty()) dev.set("device", deviceSelector);
   dev.commit();
   return dev;
+}
+
+std::string viewErrorMessage() {
+  const char* m = nullptr;
+  pprtGetViewError(&m);
+  return m ? m : "(no message)";
 }
 
 std::vector<float> parseTriple(const std::string& text, const char* what) {

@@ -54,6 +54,8 @@ pprt::DeviceRef openDevice(const std::string& deviceSelector = "");
 
 // Parses "R,G,B" (or one value for grey).
 std::vector<float> parseTriple(const std::string& text, const char* what);
+// The calling thread's pending viewer error message (pprtGetViewError), taken.
+std::string viewErrorMessage();
 // Prints the human-readable report of a bake's JSON report.
 void printBakeReport(const std::string& json);
 // "T.pprt" + level 3 -> "T.L3.pprt"

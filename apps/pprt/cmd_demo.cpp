@@ -29,7 +29,7 @@ void addDemoCommand(CLI::App& app, std::function<int()>& run) {
       pprt::EnvironmentRef env = eo.open(dev);
       PPRTScene rawScene = nullptr;
       const PPRTError made = pprtNewViewDefaultScene(dev.get(), &rawScene);
-      if (made != PPRT_ERROR_NONE) throw pprt::Exception(made, pprtGetViewErrorMessage());
+      if (made != PPRT_ERROR_NONE) throw pprt::Exception(made, viewErrorMessage());
       pprt::SceneRef s(rawScene);
       int64_t numVertices = 0, numTriangles = 0;
       pprt::check(pprtGetSceneInt(s.get(), "vertices", &numVertices), dev.get());

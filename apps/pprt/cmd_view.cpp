@@ -46,7 +46,7 @@ int runView(ViewArgs& a) {
   if (a.mesh.empty()) {
     PPRTScene s = nullptr;
     const PPRTError e = pprtNewViewDefaultScene(dev.get(), &s);
-    if (e != PPRT_ERROR_NONE) throw pprt::Exception(e, pprtGetViewErrorMessage());
+    if (e != PPRT_ERROR_NONE) throw pprt::Exception(e, viewErrorMessage());
     scene = pprt::SceneRef(s);
   } else {
     scene = pprt::loadScene(dev, a.mesh);
@@ -69,7 +69,7 @@ int runView(ViewArgs& a) {
   o.shouldStop = &shouldStop;
   o.user = &a;
   const PPRTError e = pprtServeView(dev.get(), scene.get(), &o);
-  if (e != PPRT_ERROR_NONE) throw pprt::Exception(e, std::string(pprtGetErrorString(e)) + ": " + pprtGetViewErrorMessage());
+  if (e != PPRT_ERROR_NONE) throw pprt::Exception(e, std::string(pprtGetErrorString(e)) + ": " + viewErrorMessage());
   std::printf("pprt view: stopped\n");
   return 0;
 }

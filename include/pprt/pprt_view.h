@@ -5,8 +5,10 @@
  * on a local HTTP server bound to 127.0.0.1. The page shows the newest published level and relights
  * it on the server (on the transport on the OpenCL device) when the lighting changes.
  *
- * Errors: every fallible call returns a PPRTError; pprtGetViewErrorMessage() returns the calling
- * thread's last message from this library (for failures inside pprt calls, the device's message).
+ * Errors: every fallible call returns a PPRTError; pprtGetViewError(&message) returns the calling
+ * thread's first error from this library since its last query, with its message, and clears it,
+ * as pprtGetDeviceError does for the device (a failure inside a pprt call carries the device's
+ * message, taken from the device).
  * C99.
  */
 #ifndef PPRT_PPRT_VIEW_H
@@ -69,8 +71,10 @@ PPRT_VIEW_API PPRTError pprtServeView(PPRTDevice device, PPRTScene scene, const 
  * objects on a ground plane before a backdrop, tessellated finely where their shadows fall. */
 PPRT_VIEW_API PPRTError pprtNewViewDefaultScene(PPRTDevice device, PPRTScene* scene);
 
-/* The calling thread's last error message from this library ("" when none). Never NULL. */
-PPRT_VIEW_API const char* pprtGetViewErrorMessage(void);
+/* The calling thread's first error from this library since its last query, and clears it: returns
+ * the code (PPRT_ERROR_NONE if none) and sets *message (if message is not NULL) to its text, or to
+ * NULL when there is none; the text is valid until this thread's next pprtGetViewError. */
+PPRT_VIEW_API PPRTError pprtGetViewError(const char** message);
 
 #ifdef __cplusplus
 }

@@ -42,7 +42,12 @@ const char* embeddedPageFile(const std::string& name);  // generated from lib/vi
 
 namespace {
 
-thread_local std::string tMessage;
+// The calling thread's first error since its last pprtGetViewError, as pprtGetDeviceError keeps them.
+struct PendingError {
+  PPRTError code = PPRT_ERROR_NONE;
+  std::string message, taken;  // taken: the text handed out by the last query, valid until the next
+};
+thread_local PendingError tError;
 
 struct Failure : std::runtime_error {
   PPRTError code;
@@ -614,7 +619,10 @@ void serve(PPRTDevice device, PPRTScene scene, const PPRTViewOptions& o) {
 }  // namespace
 
 PPRTError fail(PPRTError code, const std::string& message) {
-  tMessage = message;
+  if (tError.code == PPRT_ERROR_NONE) {
+    tError.code = code;
+    tError.message = message;
+  }
   return code;
 }
 
@@ -640,7 +648,6 @@ void pprtViewOptionsDefaults(PPRTViewOptions* o) {
 
 PPRTError pprtServeView(PPRTDevice device, PPRTScene scene, const PPRTViewOptions* options) {
   using namespace pprt_view;
-  tMessage.clear();
   try {
     PPRTViewOptions defaults;
     pprtViewOptionsDefaults(&defaults);
@@ -656,7 +663,6 @@ PPRTError pprtServeView(PPRTDevice device, PPRTScene scene, const PPRTViewOption
 }
 
 PPRTError pprtNewViewDefaultScene(PPRTDevice device, PPRTScene* scene) {
-  pprt_view::tMessage.clear();
   if (!device) return pprt_view::fail(PPRT_ERROR_INVALID_ARGUMENT, "device is NULL");
   if (!scene) return pprt_view::fail(PPRT_ERROR_INVALID_ARGUMENT, "scene (out) is NULL");
   try {
@@ -666,6 +672,14 @@ PPRTError pprtNewViewDefaultScene(PPRTDevice device, PPRTScene* scene) {
   }
 }
 
-const char* pprtGetViewErrorMessage(void) { return pprt_view::tMessage.c_str(); }
+PPRTError pprtGetViewError(const char** message) {
+  pprt_view::PendingError& e = pprt_view::tError;
+  const PPRTError code = e.code;
+  e.taken = std::move(e.message);
+  e.message.clear();
+  e.code = PPRT_ERROR_NONE;
+  if (message) *message = code == PPRT_ERROR_NONE ? nullptr : e.taken.c_str();
+  return code;
+}
 
 }  // extern "C"

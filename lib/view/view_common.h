@@ -7,7 +7,8 @@
 
 namespace pprt_view {
 
-// Sets the calling thread's message (pprtGetViewErrorMessage) and returns code.
+// Records code and message as the calling thread's error (unless one is pending: the first is kept,
+// for pprtGetViewError) and returns code.
 PPRTError fail(PPRTError code, const std::string& message);
 // The device's last message for a failed pprt call on it, as this library's message.
 PPRTError failFromDevice(PPRTError code, PPRTDevice device);

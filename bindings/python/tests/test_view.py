@@ -101,3 +101,20 @@ def test_default_scene_bleeds_colour(device):
     assert near.sum() > 10 and far.sum() > 3
     # Grey-ish wall (R/B of its albedo 1.07) under a white sky: redder behind the ball.
     assert redness(near) > 1.15 * redness(far), (redness(near), redness(far))
+
+
+def test_view_errors_are_the_first_since_the_last_query():
+    """pprtGetViewError keeps the first error since the last query and clears it (as pprtGetDeviceError)."""
+    from ctypes import POINTER, byref, c_char_p, c_void_p
+
+    from pprt._view import _library
+
+    lib = _library()
+    out = c_void_p()
+    assert lib.pprtNewViewDefaultScene(None, byref(out)) == pprt.ErrorCode.INVALID_ARGUMENT
+    assert lib.pprtNewViewDefaultScene(c_void_p(1), POINTER(c_void_p)()) == pprt.ErrorCode.INVALID_ARGUMENT
+    message = c_char_p()
+    assert lib.pprtGetViewError(byref(message)) == pprt.ErrorCode.INVALID_ARGUMENT
+    assert message.value == b"device is NULL"  # the first, not the later "scene (out) is NULL"
+    assert lib.pprtGetViewError(byref(message)) == pprt.ErrorCode.NONE
+    assert message.value is None

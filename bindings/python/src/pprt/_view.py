@@ -69,15 +69,22 @@ def _library():
         lib.pprtServeView.argtypes = [c_void_p, c_void_p, POINTER(_ViewOptions)]
         lib.pprtNewViewDefaultScene.restype = c_int
         lib.pprtNewViewDefaultScene.argtypes = [c_void_p, POINTER(c_void_p)]
-        lib.pprtGetViewErrorMessage.restype = c_char_p
-        lib.pprtGetViewErrorMessage.argtypes = []
+        lib.pprtGetViewError.restype = c_int
+        lib.pprtGetViewError.argtypes = [POINTER(c_char_p)]
         _view_lib = lib
     return _view_lib
 
 
+def _take_message(lib) -> str:
+    """The calling thread's pending viewer error message (taken: the next query sees later ones)."""
+    message = c_char_p()
+    lib.pprtGetViewError(byref(message))
+    return (message.value or b"").decode("utf-8", "replace")
+
+
 def _check(code: int, lib) -> None:
     if code != 0:
-        raise Error(code, (lib.pprtGetViewErrorMessage() or b"").decode("utf-8", "replace"))
+        raise Error(code, _take_message(lib))
 
 
 def default_scene(device: Optional[Device] = None) -> Scene:
@@ -159,7 +166,7 @@ def view(
     def serve() -> None:
         code = lib.pprtServeView(scene.device._h, scene._h, byref(opts))
         # The message is per thread: read it on this one.
-        result.append((code, (lib.pprtGetViewErrorMessage() or b"").decode("utf-8", "replace")))
+        result.append((code, _take_message(lib) if code != 0 else ""))
 
     # The server runs on its own thread (ctypes drops the GIL), so Ctrl-C reaches this one.
     worker = threading.Thread(target=serve, daemon=True)
