@@ -26,7 +26,7 @@ target_include_directories(pprt_view PUBLIC
   $<BUILD_INTERFACE:${CMAKE_SOURCE_DIR}/include>
   $<BUILD_INTERFACE:${CMAKE_BINARY_DIR}/include>
   $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
-target_link_libraries(pprt_view PUBLIC pprt PRIVATE Threads::Threads)
+target_link_libraries(pprt_view PUBLIC pprt PRIVATE PkgConfig::HTTPLIB Threads::Threads)
 # Only pprt* symbols are exported (as libpprt: no template instantiations of std or httplib).
 target_link_options(pprt_view PRIVATE -Wl,--version-script=${CMAKE_CURRENT_SOURCE_DIR}/pprt_view.map)
 set_target_properties(pprt_view PROPERTIES VERSION ${PROJECT_VERSION} SOVERSION ${PROJECT_VERSION_MAJOR}
