@@ -18,6 +18,16 @@ def big_scene(device):
     return pprt.Scene.from_arrays(*bumpy(6), device=device)
 
 
+@pytest.fixture(autouse=True)
+def python_handles_sigint():
+    """These tests are about Ctrl-C under Python's own SIGINT handler. A test runner started in the
+    background by a non-interactive shell inherits SIGINT ignored (and Python then installs no
+    handler, so pprt rightly leaves SIGINT alone): give each test Python's default, as at a terminal."""
+    old = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, old)
+
+
 def interrupt_after(seconds: float) -> threading.Timer:
     timer = threading.Timer(seconds, os.kill, (os.getpid(), signal.SIGINT))
     timer.start()
