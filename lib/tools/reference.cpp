@@ -518,6 +518,10 @@ extern "C" {
 
 PPRTError pprtReferenceRadiance(PPRTScene scene, PPRTEnvironment env, int bounces, int64_t samples, uint64_t seed,
                                 PPRTReferenceSampling sampling, int threads, float* rgb, float* stdError, size_t count) {
+  // A C caller may pass any int: read it as one (a load of an out-of-range enum is undefined).
+  int samplingValue = 0;
+  static_assert(sizeof samplingValue == sizeof sampling, "PPRTReferenceSampling is an int");
+  std::memcpy(&samplingValue, &sampling, sizeof samplingValue);
   return guard(scene ? scene->device : nullptr, [&] {
     requireNonNull(scene, "scene");
     requireNonNull(env, "environment");
@@ -531,13 +535,13 @@ PPRTError pprtReferenceRadiance(PPRTScene scene, PPRTEnvironment env, int bounce
     if (bounces < 0 || bounces > 1000) fail(PPRT_ERROR_INVALID_ARGUMENT, "bounces must be in 0..1000");
     if (samples < 2) fail(PPRT_ERROR_INVALID_ARGUMENT, "samples must be at least 2");
     if (threads < 0 || threads > 1024) fail(PPRT_ERROR_INVALID_ARGUMENT, "threads must be in 0..1024");
-    if (sampling != PPRT_REFERENCE_SAMPLING_AUTO && sampling != PPRT_REFERENCE_SAMPLING_COSINE &&
-        sampling != PPRT_REFERENCE_SAMPLING_MIS)
-      fail(PPRT_ERROR_INVALID_ARGUMENT, "unknown sampling " + std::to_string(int(sampling)) + " (AUTO, COSINE or MIS)");
+    if (samplingValue != PPRT_REFERENCE_SAMPLING_AUTO && samplingValue != PPRT_REFERENCE_SAMPLING_COSINE &&
+        samplingValue != PPRT_REFERENCE_SAMPLING_MIS)
+      fail(PPRT_ERROR_INVALID_ARGUMENT, "unknown sampling " + std::to_string(samplingValue) + " (AUTO, COSINE or MIS)");
     const std::shared_ptr<const EnvironmentMap> map = committedMap(env);
     ReferenceOptions o;
-    o.sampling = sampling == PPRT_REFERENCE_SAMPLING_COSINE ? ReferenceSampling::Cosine
-                 : sampling == PPRT_REFERENCE_SAMPLING_MIS  ? ReferenceSampling::Mis
+    o.sampling = samplingValue == PPRT_REFERENCE_SAMPLING_COSINE ? ReferenceSampling::Cosine
+                 : samplingValue == PPRT_REFERENCE_SAMPLING_MIS  ? ReferenceSampling::Mis
                                                             : ReferenceSampling::Auto;
     o.bounces = bounces;
     o.samples = samples;
