@@ -37,3 +37,63 @@ __kernel void pprt_relight(__global const float* transport, uint vertices, uint 
   }
   for (uint c = 0; c < 3; ++c) out[outOffset + 3 * v + c] = result[c];
 }
+
+// The light's Haar coefficients (lib/compact/haar.h), one work-item per (channel, face): [cell][rgb]
+// light to [cell] float4 (rgb, 0) coefficients, so relighting reads one vector per kept
+// coefficient; scratch holds 3 * cells floats.
+__kernel void pprt_light_haar(__global const float* light, uint lightOffset, uint level,
+                              __global float4* coefficients, __global float* scratch) {
+  uint id = get_global_id(0);
+  if (id >= 18) return;
+  uint c = id / 6, face = id % 6, n = 1u << (2 * level);
+  __global float* s = scratch + (c * 6 + face) * n;
+  __global float* out = (__global float*)(coefficients + face * n) + c;  // stride 4 floats
+  for (uint j = 0; j < n; ++j) s[j] = light[lightOffset + 3 * (face * n + j) + c];
+  for (int l = (int)level - 1; l >= 0; --l) {
+    uint nodes = 1u << (2 * l);
+    for (uint m = 0; m < nodes; ++m) {
+      float a = s[4 * m], b = s[4 * m + 1], cc = s[4 * m + 2], d = s[4 * m + 3];
+      out[4 * (nodes + 3 * m)] = 0.5f * ((a - b) + (cc - d));
+      out[4 * (nodes + 3 * m + 1)] = 0.5f * ((a + b) - (cc + d));
+      out[4 * (nodes + 3 * m + 2)] = 0.5f * ((a - b) - (cc - d));
+      s[m] = 0.5f * ((a + b) + (cc + d));
+    }
+  }
+  out[0] = s[0];
+  if (c == 0)
+    for (uint j = 0; j < n; ++j) coefficients[face * n + j].w = 0.0f;
+}
+
+// Relighting from Haar coefficients: one work-item per vertex, a sparse dot product of each row's
+// kept coefficients (mask bits, 16-bit values times the row's scale) with the light's.
+__kernel void pprt_relight_haar(__global const uint* masks, __global const short* values,
+                                __global const ulong* offsets, __global const float* scales, uint vertices,
+                                uint channels, uint words, __global const float4* light, __global float* out,
+                                uint outOffset) {
+  uint v = get_global_id(0);
+  if (v >= vertices) return;
+  float4 result = (float4)(0.0f);
+  for (uint c = 0; c < channels; ++c) {
+    ulong row = (ulong)c * vertices + v;
+    __global const uint* mask = masks + row * words;
+    __global const short* q = values + offsets[row];
+    float4 acc = (float4)(0.0f);
+    for (uint w = 0; w < words; ++w) {
+      uint bits = mask[w];
+      __global const float4* l = light + 32 * w;
+      while (bits) {
+        uint b = 31 - clz(bits & (0u - bits));
+        bits &= bits - 1;
+        acc += (float)(*q++) * l[b];
+      }
+    }
+    acc *= scales[row];
+    if (channels == 1) result = acc;
+    else if (c == 0) result.x = acc.x;
+    else if (c == 1) result.y = acc.y;
+    else result.z = acc.z;
+  }
+  out[outOffset + 3 * v] = result.x;
+  out[outOffset + 3 * v + 1] = result.y;
+  out[outOffset + 3 * v + 2] = result.z;
+}

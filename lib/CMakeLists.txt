@@ -40,7 +40,8 @@ pprt_module(pprt_base DIRS core LINKS Threads::Threads nlohmann_json::nlohmann_j
 pprt_module(pprt_sphere DIRS sphere LINKS pprt_base)
 pprt_module(pprt_scene DIRS scene LINKS pprt_base OpenMeshCore)
 pprt_module(pprt_envmap DIRS envmap LINKS pprt_sphere OpenEXR::OpenEXR PkgConfig::STB)
-pprt_module(pprt_io DIRS io LINKS pprt_base ZLIB::ZLIB)
+pprt_module(pprt_compact DIRS compact LINKS pprt_base)
+pprt_module(pprt_io DIRS io LINKS pprt_compact ZLIB::ZLIB)
 pprt_module(pprt_engine DIRS device visibility transport progressive api
   EXTRA ${PPRT_EMBEDDED_CPP}
   LINKS pprt_sphere pprt_scene pprt_envmap pprt_io OpenCL::OpenCL embree)

@@ -23,6 +23,7 @@ void addReferenceCommand(CLI::App& app, std::function<int()>& run);
 void addRenderCommand(CLI::App& app, std::function<int()>& run);
 void addEnvCommand(CLI::App& app, std::function<int()>& run);
 void addViewCommand(CLI::App& app, std::function<int()>& run);
+void addCompressCommand(CLI::App& app, std::function<int()>& run);
 
 // Set by SIGINT/SIGTERM; progress callbacks return 0 (cancel) once it is set.
 extern std::atomic<bool> interrupted;
@@ -47,6 +48,15 @@ struct EnvOptions {
   double rotate = 0, scale = 1;
   void add(CLI::App* cmd, bool required);
   pprt::EnvironmentRef open(const pprt::DeviceRef& dev) const;
+};
+
+// A Haar budget (pprt compress's --keep/--error, pprt bake's --compress-keep/--compress-error).
+struct CompressOptions {
+  double keep = 0, error = 0;
+  void add(CLI::App* cmd, bool required);
+  bool enabled() const;
+  // A compact copy of t; keep is clamped to t's cells (a coarse progressive level keeps all).
+  pprt::TransportRef apply(const pprt::TransportRef& t) const;
 };
 
 // A committed device: deviceSelector empty for the default ($PPRT_DEVICE, else PoCL's CPU device).

@@ -19,6 +19,7 @@ struct BakeArgs {
   bool progressive = false, overlap = false, noOverlap = false, quiet = false, resume = false;
   bool noSkipHorizon = false, noSkipGrey = false, noSkipUnoccluded = false, noAdaptive = false, noReuse = false;
   EnvOptions env;
+  CompressOptions compress;  // write (and relight) every level compact
 };
 
 struct LevelWriter {
@@ -27,6 +28,7 @@ struct LevelWriter {
   pprt::EnvironmentRef* env;
   Progress* progress;
   std::string error;  // what went wrong in onLevel (no exception may cross back into the library)
+  pprt::TransportRef last;  // the last level's compact transport (with --compress-*)
 };
 
 int onLevelUnchecked(LevelWriter* w, PPRTTransport transport, const PPRTLevelInfo* info);
@@ -48,7 +50,9 @@ int onLevelUnchecked(LevelWriter* w, PPRTTransport transport, const PPRTLevelInf
   std::string path = levelPath(w->args->output, info->level);
   // The last level is written once the bake returns, as T.pprt with the whole report, and T.L{R}.pprt
   // becomes a second name of that file (runBake below).
-  if (info->level != w->args->level) pprt::check(pprtSaveTransport(transport, path.c_str()), w->dev->get());
+  if (w->args->compress.enabled()) t = w->args->compress.apply(t);
+  if (info->level != w->args->level) pprt::check(pprtSaveTransport(t.get(), path.c_str()), w->dev->get());
+  else w->last = t;  // compressed once: runBake saves it
   if (!w->args->quiet)
     std::printf("level %d (%d cells) published at %.1f ms: %lld rays traced, %lld reused, %d bounces -> %s\n",
                 info->level, info->cells, info->publishedMs, (long long)info->raysTraced, (long long)info->raysReused,
@@ -115,6 +119,7 @@ int runBake(BakeArgs& a) {
   pprt::TransportRef transport(out);
   const double bakeMs = msSince(bakeStart);
   progress.finish();
+  if (a.compress.enabled()) transport = writer.last ? writer.last : a.compress.apply(transport);
   const Clock::time_point saveStart = Clock::now();
   pprt::check(pprtSaveTransport(transport.get(), a.output.c_str()), dev.get());
   if (a.progressive) {
@@ -143,6 +148,11 @@ int runBake(BakeArgs& a) {
     const double peakMiB = double(ru.ru_maxrss) / 1024.0;  // KiB on Linux
     std::printf("wrote %s: %.1f MiB (%.2fx smaller than the %.1f MiB transport)\n", a.output.c_str(), fileMiB,
                 fileMiB > 0 ? transportMiB / fileMiB : 0.0, transportMiB);
+    if (a.compress.enabled())
+      std::printf("compact: %.2f Haar coefficients kept per vertex and channel, %.1f MiB in memory (%.2f%% of dense)\n",
+                  double(transport.getInt("coefficients")) / double(transport.getInt("channels") * transport.getInt("vertices")),
+                  double(transport.getInt("bytes")) / 1048576.0,
+                  100.0 * double(transport.getInt("bytes")) / (transportMiB * 1048576.0));
     std::printf("mesh load %.1f ms | bake %.1f ms + save %.1f ms = loaded mesh to written transport %.1f ms | "
                 "process peak RSS %.1f MiB = %.2fx the transport\n",
                 loadMs, bakeMs, saveMs, bakeMs + saveMs, peakMiB, transportMiB > 0 ? peakMiB / transportMiB : 0.0);
@@ -182,6 +192,7 @@ void addBakeCommand(CLI::App& app, std::function<int()>& run) {
   cmd->add_flag("--no-overlap", a.noOverlap, "progressive: never trace level r+1 while IR of level r runs");
   cmd->add_flag("--resume", a.resume, "progressive: continue a killed bake after its last completed level");
   a.env.add(cmd, false);
+  a.compress.add(cmd, false);
   cmd->add_option("--radiance-out", a.radianceOut, "with --env: radiance PLY (per level: radiance.L{r}.ply)")->capture_default_str();
   cmd->add_option("--report", a.reportPath, "write the JSON report here");
   cmd->add_flag("-q,--quiet", a.quiet, "no progress or report");

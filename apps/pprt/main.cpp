@@ -11,6 +11,7 @@ int main(int argc, char** argv) {
   cli::addDemoCommand(app, run);
   cli::addBakeCommand(app, run);
   cli::addRelightCommand(app, run);
+  cli::addCompressCommand(app, run);
   cli::addReferenceCommand(app, run);
   cli::addRenderCommand(app, run);
   cli::addEnvCommand(app, run);

@@ -231,22 +231,39 @@ PPRT_API PPRTError pprtGetBakeReport(PPRTBake bake, const char** json);
 
 PPRT_API PPRTError pprtRetainTransport(PPRTTransport transport);
 PPRT_API PPRTError pprtReleaseTransport(PPRTTransport transport);
-/* name: "vertices", "cells", "level", "channels", "bounces", "triangles". */
+/* name: "vertices", "cells", "level", "channels", "bounces", "triangles"; "compact" (1 for a Haar
+ * transport, 0 for a dense one), "coefficients" (values stored: those kept, or channels * vertices *
+ * cells when dense), "bytes" (the size of the representation in memory). */
 PPRT_API PPRTError pprtGetTransportInt(PPRTTransport transport, const char* name, int64_t* value);
 /* The bake's JSON report stored with the transport (as pprtGetBakeReport; "" when the file has none,
  * e.g. the per-level files of a progressive bake). levels[].cells, levels[].published_ms. Valid while
  * the transport lives. */
 PPRT_API PPRTError pprtGetTransportReport(PPRTTransport transport, const char** json);
-/* Copies the transport to host memory: channels*vertices*cells floats. */
+/* Copies the transport to host memory: channels*vertices*cells floats (a compact transport: its
+ * reconstruction from the coefficients kept). */
 PPRT_API PPRTError pprtReadTransport(PPRTTransport transport, float* values, size_t count);
-/* The device buffer holding the transport (layout as above), not retained. */
+/* The device buffer holding a dense transport (layout as above), not retained. A compact transport
+ * has none: INVALID_OPERATION. */
 PPRT_API PPRTError pprtGetTransportCLBuffer(PPRTTransport transport, struct _cl_mem** buffer);
-/* .pprt file (docs/design.md, ".pprt files"), written atomically; it also stores the geometry for relighting. */
+/* .pprt file (docs/design.md, ".pprt files"), written atomically; it also stores the geometry for
+ * relighting. A compact transport is written compact (file version 2); pprtLoadTransport reads
+ * either form. */
 PPRT_API PPRTError pprtSaveTransport(PPRTTransport transport, const char* path);
 PPRT_API PPRTError pprtLoadTransport(PPRTDevice device, const char* path, PPRTTransport* transport);
 /* Copies 3*vertices floats ("positions", "normals") or 3*triangles indices via pprtGetTransportTriangles. */
 PPRT_API PPRTError pprtGetTransportFloats(PPRTTransport transport, const char* name, float* values, size_t count);
 PPRT_API PPRTError pprtGetTransportTriangles(PPRTTransport transport, uint32_t* indices, size_t count);
+
+/* Compact transport (docs/design.md, "Compact transport"): per vertex and channel, the orthonormal
+ * non-standard Haar transform of the row over each cube face's quadtree of cells, the coefficients
+ * largest in magnitude kept under one threshold for the whole transport (a vertex in a crease keeps
+ * more than an unoccluded one), stored as 16-bit values with a scale per row and a bit mask of the
+ * kept coefficients. budget "keep": value is the mean number of coefficients kept per vertex and
+ * channel (1..cells); "error": value is the relative L2 error of the coefficients allowed,
+ * ||T - T'|| / ||T||, in (0, 1). *compact receives a new transport (one reference) with the same
+ * geometry and device; relighting, saving, reading and the getters take it as a dense one. */
+PPRT_API PPRTError pprtCompressTransport(PPRTTransport transport, const char* budget, double value,
+                                         PPRTTransport* compact);
 
 /* ---- environment ----------------------------------------------------------------------- */
 

@@ -132,6 +132,12 @@ public:
     return rgb;
   }
   void save(const std::string& path) const { check(pprtSaveTransport(h_, path.c_str())); }
+  // A compact (Haar) copy: budget "keep" (mean coefficients per vertex and channel) or "error".
+  TransportRef compress(const char* budget, double value) const {
+    PPRTTransport c = nullptr;
+    check(pprtCompressTransport(h_, budget, value, &c));
+    return TransportRef(c, dev_);
+  }
   void saveRadiancePLY(const std::vector<float>& rgb, const std::string& path) const {
     check(pprtSaveRadiancePLY(h_, rgb.data(), rgb.size(), path.c_str()));
   }

@@ -839,9 +839,13 @@ PPRTError pprtGetTransportInt(PPRTTransport transport, const char* name, int64_t
   else if (n == "channels") *value = t.channels;
   else if (n == "bounces") *value = t.bounces;
   else if (n == "triangles") *value = int64_t(t.triangles.size() / 3);
+  else if (n == "compact") *value = t.compact() ? 1 : 0;
+  else if (n == "coefficients") *value = int64_t(t.compact() ? t.haar->kept() : t.floatCount());
+  else if (n == "bytes") *value = int64_t(t.storedBytes());
   else
-    fail(PPRT_ERROR_INVALID_ARGUMENT,
-         "unknown transport value '" + n + "' (known: vertices, cells, level, channels, bounces, triangles)");
+    fail(PPRT_ERROR_INVALID_ARGUMENT, "unknown transport value '" + n +
+                                          "' (known: vertices, cells, level, channels, bounces, triangles, compact, "
+                                          "coefficients, bytes)");
   PPRT_CATCH
 }
 
@@ -869,6 +873,8 @@ PPRTError pprtGetTransportCLBuffer(PPRTTransport transport, struct _cl_mem** buf
   PPRT_TRY(deviceOf(transport))
   PPRT_CHECK_NULL(transport, "transport");
   PPRT_CHECK_NULL(buffer, "buffer (out)");
+  if (transport->transport->compact())
+    fail(PPRT_ERROR_INVALID_OPERATION, "a compact transport has no dense buffer (pprtReadTransport reconstructs it)");
   *buffer = transport->transport->buffer;
   PPRT_CATCH
 }
@@ -888,15 +894,35 @@ PPRTError pprtLoadTransport(PPRTDevice device, const char* path, PPRTTransport* 
   PPRT_CHECK_NULL(transport, "transport (out)");
   committedDevice(device);
   TransportFile f = readTransportFile(path);
-  auto t = std::make_shared<Transport>(device->device, f.vertexCount, f.level, f.channels);
+  std::shared_ptr<Transport> t;
+  if (f.haar) {
+    t = std::make_shared<Transport>(device->device, f.haar);
+  } else {
+    t = std::make_shared<Transport>(device->device, f.vertexCount, f.level, f.channels);
+    t->write(f.transport.data());
+    std::vector<float>().swap(f.transport);
+  }
   t->bounces = f.bounces;
-  t->write(f.transport.data());
-  std::vector<float>().swap(f.transport);
   t->positions = std::move(f.positions);
   t->normals = std::move(f.normals);
   t->triangles = std::move(f.triangles);
   t->report = std::move(f.report);
   *transport = wrapTransport(device, t);
+  PPRT_CATCH
+}
+
+PPRTError pprtCompressTransport(PPRTTransport transport, const char* budget, double value, PPRTTransport* compact) {
+  PPRT_TRY(deviceOf(transport))
+  PPRT_CHECK_NULL(transport, "transport");
+  PPRT_CHECK_NULL(budget, "budget");
+  PPRT_CHECK_NULL(compact, "compact (out)");
+  HaarBudget b;
+  const std::string kind = budget;
+  if (kind == "keep") b.kind = HaarBudget::Kind::Keep;
+  else if (kind == "error") b.kind = HaarBudget::Kind::Error;
+  else fail(PPRT_ERROR_INVALID_ARGUMENT, "unknown budget '" + kind + "' (known: keep, error)");
+  b.value = value;
+  *compact = wrapTransport(transport->device, compressTransport(*transport->transport, b));
   PPRT_CATCH
 }
 

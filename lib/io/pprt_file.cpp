@@ -31,7 +31,7 @@ namespace pprt {
 namespace {
 
 constexpr char kMagic[8] = {'P', 'P', 'R', 'T', '\0', '\r', '\n', '\x1a'};
-constexpr uint32_t kVersion = 1;
+constexpr uint32_t kVersionDense = 1, kVersionCompact = 2;  // dense files stay readable by 1.0.0
 constexpr uint32_t kHeaderBytes = 52;         // magic + 10 u32 fields + CRC
 constexpr uint32_t kMaxHeaderBytes = 4096;    // room for later fields; larger is corruption
 constexpr uint64_t kMaxBlockBytes = 64ull << 20;
@@ -40,7 +40,7 @@ constexpr uint64_t kMinZlibStream = 8;        // 2-byte header, 1-byte empty blo
 constexpr uint32_t kMaxLevel = 14;            // 6 * 4^14 cells still fit the u32 cell count
 // dtype 0: float32, blocks hold the floats as they are. dtype 1 (written): transport blocks hold
 // them byte-planed (see deflatePlanes); other sections as in dtype 0.
-constexpr uint32_t kDtypeFloat32 = 0, kDtypeFloat32Planes = 1;
+constexpr uint32_t kDtypeFloat32 = 0, kDtypeFloat32Planes = 1, kDtypeHaar = 2;
 // Deflate cannot expand more than ~1032:1, so a block of c compressed bytes holds at most this.
 uint64_t maxInflated(uint64_t compressed) { return compressed * 1032 + 1024; }
 
@@ -52,7 +52,8 @@ constexpr uint32_t tag(const char (&s)[5]) {
          uint32_t(uint8_t(s[3])) << 24;  // little-endian: the file shows the four letters in order
 }
 constexpr uint32_t kTagTransport = tag("TRNS"), kTagPositions = tag("POSN"), kTagNormals = tag("NRML"),
-                   kTagTriangles = tag("TRIS"), kTagReport = tag("RPRT");
+                   kTagTriangles = tag("TRIS"), kTagReport = tag("RPRT"), kTagHaarScales = tag("HSCL"),
+                   kTagHaarMasks = tag("HMSK"), kTagHaarValues = tag("HVAL");
 
 std::string tagName(uint32_t t) {
   std::string s;
@@ -64,6 +65,11 @@ std::string tagName(uint32_t t) {
 }
 
 constexpr bool kBigEndianHost = __BYTE_ORDER__ == __ORDER_BIG_ENDIAN__;
+
+void swap2(void* data, size_t bytes) {
+  auto* b = static_cast<unsigned char*>(data);
+  for (size_t i = 0; i + 1 < bytes; i += 2) std::swap(b[i], b[i + 1]);
+}
 
 void swap4(void* data, size_t bytes) {
   auto* b = static_cast<unsigned char*>(data);
@@ -209,7 +215,12 @@ void validateShape(const std::string& path, const TransportFile& t) {
   bool overflow = false;
   uint64_t n = checkedMul(checkedMul(t.channels, t.vertexCount, overflow), t.cellCount, overflow);
   const size_t have = t.transportView ? t.transportViewCount : t.transport.size();
-  if (overflow || have != n)
+  if (t.haar) {
+    const std::string problem = haarTransportProblem(*t.haar);
+    if (!problem.empty()) argFail(path, "compact transport: " + problem);
+    if (t.haar->vertices != t.vertexCount || t.haar->level != t.level || t.haar->channels != t.channels)
+      argFail(path, "compact transport does not match the header's vertices, level or channels");
+  } else if (overflow || have != n)
     argFail(path, "transport has " + std::to_string(have) + " floats, expected channels * vertices * cells = " +
                       std::to_string(n));
   if (t.positions.size() != 3 * uint64_t(t.vertexCount))
@@ -398,15 +409,24 @@ void writeAtomically(const std::string& path, const std::function<void(const std
 void writeTransportFile(const std::string& path, const TransportFile& file) {
   validateShape(path, file);
   const uint64_t triangleCount = file.triangles.size() / 3;
-  Section sections[] = {
-      {kTagTransport, "transport",
-       (unsigned char*)(file.transportView ? file.transportView : file.transport.data()),
-       4 * uint64_t(file.transportView ? file.transportViewCount : file.transport.size())},
+  const HaarTransport* haar = file.haar.get();
+  std::vector<Section> sections;
+  if (haar) {
+    sections.push_back({kTagHaarScales, "scales", (unsigned char*)haar->scales.data(), 4 * uint64_t(haar->scales.size())});
+    sections.push_back({kTagHaarMasks, "masks", (unsigned char*)haar->masks.data(), 4 * uint64_t(haar->masks.size())});
+    sections.push_back({kTagHaarValues, "values", (unsigned char*)haar->values.data(), 2 * uint64_t(haar->values.size())});
+  } else {
+    sections.push_back({kTagTransport, "transport",
+                        (unsigned char*)(file.transportView ? file.transportView : file.transport.data()),
+                        4 * uint64_t(file.transportView ? file.transportViewCount : file.transport.size())});
+  }
+  const Section common[] = {
       {kTagPositions, "positions", (unsigned char*)file.positions.data(), 4 * uint64_t(file.positions.size())},
       {kTagNormals, "normals", (unsigned char*)file.normals.data(), 4 * uint64_t(file.normals.size())},
       {kTagTriangles, "triangles", (unsigned char*)file.triangles.data(), 4 * uint64_t(file.triangles.size())},
       {kTagReport, "report", (unsigned char*)file.report.data(), uint64_t(file.report.size())},
   };
+  sections.insert(sections.end(), std::begin(common), std::end(common));
   const uint64_t blockBytes = gBlockBytes.load();
   uint64_t blocks = 0;
   for (const auto& s : sections) blocks += (s.bytes + blockBytes - 1) / blockBytes;
@@ -414,8 +434,9 @@ void writeTransportFile(const std::string& path, const TransportFile& file) {
 
   unsigned char header[kHeaderBytes];
   std::memcpy(header, kMagic, 8);
-  const uint32_t fields[10] = {kVersion,     kHeaderBytes, file.vertexCount, file.level, file.cellCount, file.channels,
-                               kDtypeFloat32Planes, file.bounces, uint32_t(triangleCount), uint32_t(blocks)};
+  const uint32_t fields[10] = {haar ? kVersionCompact : kVersionDense, kHeaderBytes, file.vertexCount, file.level,
+                               file.cellCount, file.channels, haar ? kDtypeHaar : kDtypeFloat32Planes, file.bounces,
+                               uint32_t(triangleCount), uint32_t(blocks)};
   for (int k = 0; k < 10; ++k) putU32(header + 8 + 4 * k, fields[k]);
   putU32(header + kHeaderBytes - 4, crc(header, kHeaderBytes - 4));
 
@@ -477,7 +498,8 @@ void writeTransportFile(const std::string& path, const TransportFile& file) {
       } else {
         if (kBigEndianHost && job.section->tag != kTagReport) {
           slot.swapped.assign(src, src + job.raw);
-          swap4(slot.swapped.data(), job.raw);
+          if (job.section->tag == kTagHaarValues) swap2(slot.swapped.data(), job.raw);
+          else swap4(slot.swapped.data(), job.raw);
           src = slot.swapped.data();
         }
         slot.rc = compress2(slot.packed.data(), &slot.packedBytes, src, uLong(job.raw), 1);
@@ -580,8 +602,8 @@ TransportFile readTransportFile(const std::string& path) {
   }
   if (head < 16) ioFail(path, "truncated (header)");
   const uint32_t version = getU32(header + 8);
-  if (version != kVersion)
-    ioFail(path, "unsupported version " + std::to_string(version) + " (this build reads " + std::to_string(kVersion) + ")");
+  if (version != kVersionDense && version != kVersionCompact)
+    ioFail(path, "unsupported version " + std::to_string(version) + " (this build reads 1 and 2)");
   const uint32_t headerBytes = getU32(header + 12);
   if (headerBytes < kHeaderBytes || headerBytes > kMaxHeaderBytes || headerBytes % 4 != 0)
     ioFail(path, "bad header (header size " + std::to_string(headerBytes) + ")");
@@ -598,15 +620,21 @@ TransportFile readTransportFile(const std::string& path) {
   const uint64_t triangleCount = getU32(header + 40);
   const uint64_t blockCount = getU32(header + 44);
   // A header whose CRC matches was written this way; these catch a writer bug, not bit rot.
-  if (dtype != kDtypeFloat32 && dtype != kDtypeFloat32Planes)
-    ioFail(path, "unsupported dtype " + std::to_string(dtype) + " (this build reads 0 and 1 = float32, plain or byte-planed)");
+  if (dtype != kDtypeFloat32 && dtype != kDtypeFloat32Planes && !(dtype == kDtypeHaar && version == kVersionCompact))
+    ioFail(path, "unsupported dtype " + std::to_string(dtype) + " in a version " + std::to_string(version) +
+                     " file (this build reads 0 and 1 = float32, plain or byte-planed, and 2 = Haar in version 2)");
+  const bool compact = dtype == kDtypeHaar;
   if (t.channels != 1 && t.channels != 3) ioFail(path, "bad header (channels " + std::to_string(t.channels) + ")");
   if (t.level > kMaxLevel || t.cellCount != 6u << (2 * t.level))
     ioFail(path, "bad header (level " + std::to_string(t.level) + " with " + std::to_string(t.cellCount) + " cells)");
 
   bool overflow = false;
+  const uint64_t rows = checkedMul(t.channels, t.vertexCount, overflow);
+  const uint64_t words = (uint64_t(t.cellCount) + 31) / 32;
+  // Compact: scales and masks are known; the values (2 bytes each) grow per block up to one per cell.
   const uint64_t transportBytes =
-      checkedMul(checkedMul(checkedMul(t.channels, t.vertexCount, overflow), t.cellCount, overflow), 4, overflow);
+      compact ? checkedMul(rows, 4 + 4 * words, overflow)
+              : checkedMul(checkedMul(rows, t.cellCount, overflow), 4, overflow);
   const uint64_t vertexBytes = 12 * uint64_t(t.vertexCount), triangleBytes = 12 * triangleCount;
   // Before allocating: the data must fit in what follows the header, even at zlib's best ratio.
   const uint64_t body = size - pos, bound = maxInflated(body);
@@ -615,21 +643,40 @@ TransportFile readTransportFile(const std::string& path) {
     ioFail(path, "truncated or corrupt: the header declares more data than the " + std::to_string(size) +
                      "-byte file can hold");
 
+  std::shared_ptr<HaarTransport> haar;
   try {
-    t.transport.resize(size_t(transportBytes / 4));
+    if (compact) {
+      haar = std::make_shared<HaarTransport>();
+      haar->vertices = t.vertexCount;
+      haar->level = t.level;
+      haar->cells = t.cellCount;
+      haar->channels = t.channels;
+      haar->scales.resize(size_t(rows));
+      haar->masks.resize(size_t(rows * words));
+    } else {
+      t.transport.resize(size_t(transportBytes / 4));
+    }
     t.positions.resize(size_t(vertexBytes / 4));
     t.normals.resize(size_t(vertexBytes / 4));
     t.triangles.resize(size_t(triangleBytes / 4));
   } catch (const std::bad_alloc&) {
     fail(PPRT_ERROR_OUT_OF_MEMORY, path + ": not enough memory for " + std::to_string(transportBytes) + " bytes of transport");
   }
-  Section sections[] = {
-      {kTagTransport, "transport", reinterpret_cast<unsigned char*>(t.transport.data()), transportBytes},
+  std::vector<Section> sections;
+  if (compact) {
+    sections.push_back({kTagHaarScales, "scales", reinterpret_cast<unsigned char*>(haar->scales.data()), 4 * rows});
+    sections.push_back({kTagHaarMasks, "masks", reinterpret_cast<unsigned char*>(haar->masks.data()), 4 * rows * words});
+    sections.push_back({kTagHaarValues, "values", nullptr, 2 * checkedMul(rows, t.cellCount, overflow)});  // grows per block
+  } else {
+    sections.push_back({kTagTransport, "transport", reinterpret_cast<unsigned char*>(t.transport.data()), transportBytes});
+  }
+  const Section common[] = {
       {kTagPositions, "positions", reinterpret_cast<unsigned char*>(t.positions.data()), vertexBytes},
       {kTagNormals, "normals", reinterpret_cast<unsigned char*>(t.normals.data()), vertexBytes},
       {kTagTriangles, "triangles", reinterpret_cast<unsigned char*>(t.triangles.data()), triangleBytes},
       {kTagReport, "report", nullptr, std::numeric_limits<uint64_t>::max()},  // any size; grows per block
   };
+  sections.insert(sections.end(), std::begin(common), std::end(common));
 
   std::vector<unsigned char> packed, planes;
   for (uint64_t b = 0; b < blockCount; ++b) {
@@ -658,6 +705,11 @@ TransportFile readTransportFile(const std::string& path) {
     if (s->tag == kTagReport) {
       t.report.resize(size_t(s->filled + raw));
       dst = reinterpret_cast<unsigned char*>(&t.report[0]) + s->filled;
+    } else if (s->tag == kTagHaarValues) {
+      if (raw % 2) ioFail(path, name + " holds an odd number of bytes");
+      if (raw > maxInflated(compressed)) ioFail(path, name + " has inconsistent sizes");
+      haar->values.resize(size_t((s->filled + raw) / 2));
+      dst = reinterpret_cast<unsigned char*>(haar->values.data()) + s->filled;
     } else {
       dst = s->data + s->filled;
     }
@@ -669,18 +721,30 @@ TransportFile readTransportFile(const std::string& path) {
       inflateBlock(path, name, packed.data(), compressed, dst, raw);
     }
     if (crc(dst, size_t(raw)) != sum) ioFail(path, name + " checksum mismatch");
-    if (kBigEndianHost && s->tag != kTagReport) swap4(dst, size_t(raw));
+    if (kBigEndianHost && s->tag == kTagHaarValues) swap2(dst, size_t(raw));
+    else if (kBigEndianHost && s->tag != kTagReport) swap4(dst, size_t(raw));
     s->filled += raw;
   }
   if (pos != size) ioFail(path, std::to_string(size - pos) + " bytes of trailing data after the last block");
   for (const auto& s : sections)
-    if (s.tag != kTagReport && s.filled != s.bytes)
+    if (s.tag != kTagReport && s.tag != kTagHaarValues && s.filled != s.bytes)
       ioFail(path, "truncated: the " + std::string(s.what) + " section holds " + std::to_string(s.filled) + " of " +
                        std::to_string(s.bytes) + " bytes");
   for (size_t i = 0; i < t.triangles.size(); ++i)
     if (t.triangles[i] >= t.vertexCount)
       ioFail(path, "triangle " + std::to_string(i / 3) + " references vertex " + std::to_string(t.triangles[i]) + " (" +
                        std::to_string(t.vertexCount) + " vertices)");
+  if (compact) {
+    haar->offsets.assign(size_t(rows) + 1, 0);
+    for (size_t r = 0; r < rows; ++r) {
+      uint64_t n = 0;
+      for (size_t w = 0; w < words; ++w) n += uint64_t(__builtin_popcount(haar->masks[r * words + w]));
+      haar->offsets[r + 1] = haar->offsets[r] + n;
+    }
+    const std::string problem = haarTransportProblem(*haar);
+    if (!problem.empty()) ioFail(path, "corrupt compact transport: " + problem);
+    t.haar = std::move(haar);
+  }
   return t;
 }
 

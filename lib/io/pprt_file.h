@@ -3,8 +3,11 @@
 #pragma once
 #include <cstdint>
 #include <functional>
+#include <memory>
 #include <string>
 #include <vector>
+
+#include "compact/haar_transport.h"
 
 namespace pprt {
 
@@ -15,7 +18,8 @@ struct TransportFile {
   uint32_t cellCount = 0;
   uint32_t channels = 1;      // 1 (grey) or 3
   uint32_t bounces = 0;       // IR bounces run
-  std::vector<float> transport;   // channels * vertexCount * cellCount, [channel][vertex][cell]
+  std::vector<float> transport;   // dense: channels * vertexCount * cellCount, [channel][vertex][cell]
+  std::shared_ptr<const HaarTransport> haar;  // compact: set instead of transport
   // Writer only: when set, these floats are written instead of `transport` (no copy of a mapped buffer).
   const float* transportView = nullptr;
   size_t transportViewCount = 0;
@@ -25,11 +29,14 @@ struct TransportFile {
   std::string report;             // the bake's JSON report (may be empty)
 };
 
-// Format: header {magic "PPRT\0\r\n\x1a", u32 version = 1, u32 header bytes, vertexCount, level,
-// cellCount, channels, dtype (0 = float32; 1 = float32 with transport blocks byte-planed: byte b of
-// every float, b = 0..3, then a tail), bounces, triangleCount, block count, header CRC32}, then
-// blocks {u32 tag, u64 raw bytes, u64 compressed bytes, u32 CRC32 of raw data, zlib data}. Big
-// sections are split into blocks of at most 64 MiB raw. All integers little-endian.
+// Format: header {magic "PPRT\0\r\n\x1a", u32 version (1: dense, 2: may be compact), u32 header
+// bytes, vertexCount, level, cellCount, channels, dtype (0 = float32; 1 = float32 with transport
+// blocks byte-planed: byte b of every float, b = 0..3, then a tail; 2 = Haar, version 2 only),
+// bounces, triangleCount, block count, header CRC32}, then blocks {u32 tag, u64 raw bytes, u64
+// compressed bytes, u32 CRC32 of raw data, zlib data}. Big sections are split into blocks of at most
+// 64 MiB raw. All integers little-endian. Dense files hold the section TRNS; Haar files (dtype 2)
+// HSCL (f32 scale per row), HMSK (u32 mask words per row) and HVAL (i16 kept values), as
+// compact/haar_transport.h lays them out. Then POSN, NRML, TRIS and RPRT in both.
 void writeTransportFile(const std::string& path, const TransportFile& file);
 // Throws pprt::Error(PPRT_ERROR_IO) naming the file and the problem: missing, wrong magic,
 // unsupported version, bad header, bad checksum, truncated, sizes that do not match.

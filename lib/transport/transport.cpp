@@ -19,23 +19,64 @@ Transport::Transport(std::shared_ptr<ClDevice> dev, uint32_t v, uint32_t lvl, ui
   checkCL(s, "clCreateBuffer (transport)");
 }
 
+Transport::Transport(std::shared_ptr<ClDevice> dev, std::shared_ptr<const HaarTransport> h)
+    : device(std::move(dev)), haar(std::move(h)) {
+  vertices = haar->vertices;
+  cells = haar->cells;
+  level = haar->level;
+  channels = haar->channels;
+  // The host arrays are immutable: the device reads them in place (no copy on a CPU device).
+  auto view = [&](const void* data, size_t bytes, const char* what) {
+    cl_int s = CL_SUCCESS;
+    static const uint32_t empty[4] = {0, 0, 0, 0};
+    cl_mem m = clCreateBuffer(device->context(), CL_MEM_READ_ONLY | CL_MEM_USE_HOST_PTR, bytes ? bytes : 16,
+                              const_cast<void*>(bytes ? data : empty), &s);
+    checkCL(s, (std::string("clCreateBuffer (Haar ") + what + ")").c_str());
+    return m;
+  };
+  try {
+    haarBuffers[0] = view(haar->masks.data(), haar->masks.size() * 4, "masks");
+    haarBuffers[1] = view(haar->values.data(), haar->values.size() * 2, "values");
+    haarBuffers[2] = view(haar->offsets.data(), haar->offsets.size() * 8, "offsets");
+    haarBuffers[3] = view(haar->scales.data(), haar->scales.size() * 4, "scales");
+  } catch (...) {
+    for (cl_mem m : haarBuffers)
+      if (m) clReleaseMemObject(m);
+    throw;
+  }
+}
+
 Transport::~Transport() {
   if (buffer) clReleaseMemObject(buffer);
+  for (cl_mem m : haarBuffers)
+    if (m) clReleaseMemObject(m);
 }
 
 void Transport::read(float* dst) const {
+  if (compact()) {
+    std::vector<float> scratch(size_t(1) << (2 * level));
+    for (size_t r = 0; r < haar->rows(); ++r) decompressHaarRow(*haar, r, dst + r * cells, scratch.data());
+    return;
+  }
   std::lock_guard<std::mutex> g(device->lock());
   checkCL(clEnqueueReadBuffer(device->queue(), buffer, CL_TRUE, 0, bytes(), dst, 0, nullptr, nullptr),
           "clEnqueueReadBuffer (transport)");
 }
 
 void Transport::write(const float* src) {
+  if (compact()) fail(PPRT_ERROR_INVALID_OPERATION, "a compact transport cannot be overwritten");
   std::lock_guard<std::mutex> g(device->lock());
   checkCL(clEnqueueWriteBuffer(device->queue(), buffer, CL_TRUE, 0, bytes(), src, 0, nullptr, nullptr),
           "clEnqueueWriteBuffer (transport)");
 }
 
 void Transport::withHostView(const std::function<void(const float*)>& f) const {
+  if (compact()) {
+    std::vector<float> dense(floatCount());
+    read(dense.data());
+    f(dense.data());
+    return;
+  }
   cl_int s = CL_SUCCESS;
   void* p = nullptr;
   {
@@ -56,8 +97,27 @@ void Transport::withHostView(const std::function<void(const float*)>& f) const {
   checkCL(clFinish(device->queue()), "clFinish");
 }
 
+std::shared_ptr<Transport> compressTransport(const Transport& t, const HaarBudget& budget) {
+  std::shared_ptr<HaarTransport> h;
+  t.withHostView([&](const float* dense) {
+    h = std::make_shared<HaarTransport>(compressHaar(dense, t.vertices, t.level, t.channels, budget));
+  });
+  auto c = std::make_shared<Transport>(t.device, std::shared_ptr<const HaarTransport>(std::move(h)));
+  c->bounces = t.bounces;
+  c->positions = t.positions;
+  c->normals = t.normals;
+  c->triangles = t.triangles;
+  c->report = t.report;
+  return c;
+}
+
 void saveTransport(const Transport& t, const std::string& path) {
   TransportFile f = transportFileOf(t.positions, t.normals, t.triangles, t.level, t.channels, t.bounces, t.report);
+  if (t.compact()) {
+    f.haar = t.haar;
+    writeTransportFile(path, f);
+    return;
+  }
   // No second copy of the transport in memory.
   t.withHostView([&](const float* data) {
     f.transportView = data;
@@ -73,6 +133,28 @@ void relight(const Transport& t, cl_mem light, size_t lightOffsetFloats, cl_mem 
   cl_command_queue q = dev.queue();
   const uint32_t cellsPadded = uint32_t(roundUp(t.cells, 32));
   ClBuffer planar(ctx, CL_MEM_READ_WRITE, size_t(3) * cellsPadded * sizeof(float));
+  if (t.compact()) {
+    // Mask words cover 32 cells: the light is padded to whole words.
+    const size_t lightCells = size_t(t.haar->wordsPerRow()) * 32;
+    ClBuffer coefficients(ctx, CL_MEM_READ_WRITE, lightCells * 4 * sizeof(float));
+    ClBuffer scratch(ctx, CL_MEM_READ_WRITE, size_t(3) * t.cells * sizeof(float));
+    if (lightCells > t.cells) {
+      const float zero = 0.0f;
+      checkCL(clEnqueueFillBuffer(q, coefficients.get(), &zero, sizeof zero, size_t(t.cells) * 16,
+                                  (lightCells - t.cells) * 16, 0, nullptr, nullptr),
+              "clEnqueueFillBuffer (light padding)");
+    }
+    cl_kernel kl = dev.kernel("pprt_light_haar");
+    setKernelArgs(kl, 0, light, uint32_t(lightOffsetFloats), t.level, coefficients.get(), scratch.get());
+    size_t gl = 18;
+    checkCL(clEnqueueNDRangeKernel(q, kl, 1, nullptr, &gl, nullptr, 0, nullptr, nullptr), "pprt_light_haar");
+    cl_kernel kh = dev.kernel("pprt_relight_haar");
+    setKernelArgs(kh, 0, t.haarBuffers[0], t.haarBuffers[1], t.haarBuffers[2], t.haarBuffers[3], t.vertices, t.channels,
+                  t.haar->wordsPerRow(), coefficients.get(), out, uint32_t(outOffsetFloats));
+    size_t gr = roundUp(std::max<uint32_t>(t.vertices, 1), kRowGroup), lr = kRowGroup;
+    checkCL(clEnqueueNDRangeKernel(q, kh, 1, nullptr, &gr, &lr, 0, nullptr, nullptr), "pprt_relight_haar");
+    return;
+  }
   cl_kernel kp = dev.kernel("pprt_light_planar");
   setKernelArgs(kp, 0, light, uint32_t(lightOffsetFloats), t.cells, planar.get(), cellsPadded);
   size_t gp = roundUp(cellsPadded, kRowGroup), lp = kRowGroup;

@@ -122,6 +122,7 @@ _signatures = {
     "pprtRetainTransport": (_err, [_p]),
     "pprtReleaseTransport": (_err, [_p]),
     "pprtGetTransportInt": (_err, [_p, c_char_p, _P(c_int64)]),
+    "pprtCompressTransport": (_err, [_p, c_char_p, c_double, _P(_p)]),
     "pprtReadTransport": (_err, [_p, _P(c_float), c_size_t]),
     "pprtGetTransportCLBuffer": (_err, [_p, _P(_p)]),
     "pprtSaveTransport": (_err, [_p, c_char_p]),

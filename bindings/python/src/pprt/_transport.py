@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from ctypes import POINTER, byref, c_int64, c_uint32, c_void_p
+from ctypes import POINTER, byref, c_double, c_int64, c_uint32, c_void_p
 from typing import TYPE_CHECKING, Any, Optional, Tuple, Union
 
 import numpy as np
@@ -92,11 +92,40 @@ class Transport(_Handle):
 
     @property
     def nbytes(self) -> int:
+        """Bytes of the dense form (channels * vertices * cells float32)."""
         c, v, n = self.shape
         return 4 * c * v * n
 
+    @property
+    def compact(self) -> bool:
+        """True for a Haar-compressed transport (:meth:`compress`)."""
+        return bool(self._int("compact"))
+
+    @property
+    def coefficient_count(self) -> int:
+        """Values stored: the Haar coefficients kept, or every float of a dense transport."""
+        return self._int("coefficients")
+
+    @property
+    def stored_bytes(self) -> int:
+        """Bytes of the representation in memory (the compact arrays, or the dense floats)."""
+        return self._int("bytes")
+
+    def compress(self, *, keep: Optional[float] = None, error: Optional[float] = None) -> "Transport":
+        """A compact copy: Haar coefficients kept under one threshold for the whole transport.
+
+        ``keep``: mean coefficients kept per vertex and channel (1..cells); ``error``: the relative
+        L2 error of the coefficients allowed, in (0, 1). Give exactly one.
+        """
+        if (keep is None) == (error is None):
+            raise _bad("give exactly one of keep= and error=")
+        budget, value = ("keep", keep) if keep is not None else ("error", error)
+        out = c_void_p()
+        _check(lib.pprtCompressTransport(self._h, budget.encode(), float(value), byref(out)), self._dp)
+        return Transport._wrap(out.value, self.device)
+
     def to_numpy(self) -> np.ndarray:
-        """A host copy: float32 array of shape (channels, vertices, cells)."""
+        """A host copy: float32 array of shape (channels, vertices, cells) (compact: reconstructed)."""
         out = np.empty(self.shape, dtype=np.float32)
         _check(lib.pprtReadTransport(self._h, _floats(out), out.size), self._dp)
         return out

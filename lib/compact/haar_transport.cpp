@@ -1,0 +1,201 @@
+#include "compact/haar_transport.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+#include <exception>
+#include <mutex>
+#include <string>
+#include <thread>
+
+#include "compact/haar.h"
+#include "core/common.h"
+
+namespace pprt {
+
+namespace {
+
+// Rows split into contiguous ranges, one per hardware thread; f(begin, end, thread).
+template <class F>
+void forRowRanges(size_t rows, F f) {
+  const size_t threads = std::max<size_t>(1, std::min<size_t>(std::thread::hardware_concurrency(), (rows + 255) / 256));
+  std::vector<std::thread> pool;
+  std::exception_ptr error;
+  std::mutex lock;
+  for (size_t k = 0; k < threads; ++k)
+    pool.emplace_back([&, k] {
+      try {
+        f(rows * k / threads, rows * (k + 1) / threads, k);
+      } catch (...) {
+        std::lock_guard<std::mutex> g(lock);
+        if (!error) error = std::current_exception();
+      }
+    });
+  for (auto& t : pool) t.join();
+  if (error) std::rethrow_exception(error);
+}
+
+// Magnitudes are binned by their float bits' top 16 (sign dropped): 2^7 bins per octave, monotone
+// in |c|, so a threshold found on bins is a threshold on magnitudes.
+constexpr uint32_t kBins = 1u << 15;
+inline uint32_t binOf(float c) {
+  uint32_t bits;
+  std::memcpy(&bits, &c, 4);
+  return (bits & 0x7fffffffu) >> 16;
+}
+
+constexpr float kQuantMax = 32767.0f;
+
+}  // namespace
+
+HaarTransport compressHaar(const float* dense, uint32_t vertices, uint32_t level, uint32_t channels,
+                           const HaarBudget& budget) {
+  HaarTransport t;
+  t.vertices = vertices;
+  t.level = level;
+  t.cells = uint32_t(6u << (2 * level));
+  t.channels = channels;
+  const uint32_t cells = t.cells, words = t.wordsPerRow(), faceCells = 1u << (2 * level);
+  const size_t rows = t.rows();
+  if (budget.kind == HaarBudget::Kind::Keep && !(budget.value >= 1 && budget.value <= cells))
+    fail(PPRT_ERROR_INVALID_ARGUMENT, "keep must be in 1.." + std::to_string(cells) +
+                                          " (coefficients per vertex and channel at level " + std::to_string(level) +
+                                          "), got " + std::to_string(budget.value));
+  if (budget.kind == HaarBudget::Kind::Error && !(budget.value > 0 && budget.value < 1))
+    fail(PPRT_ERROR_INVALID_ARGUMENT, "error must be in (0, 1) (relative L2 error of the transport), got " +
+                                          std::to_string(budget.value));
+
+  // Pass 1: histograms of the magnitudes (counts and energy per bin).
+  const size_t threads = std::max<size_t>(1, std::thread::hardware_concurrency());
+  std::vector<std::vector<uint64_t>> counts(threads, std::vector<uint64_t>(kBins, 0));
+  std::vector<std::vector<double>> energy(threads, std::vector<double>(kBins, 0.0));
+  forRowRanges(rows, [&](size_t begin, size_t end, size_t k) {
+    std::vector<float> coeff(cells), scratch(faceCells);
+    for (size_t r = begin; r < end; ++r) {
+      haarForwardRow(dense + r * cells, int(level), coeff.data(), scratch.data());
+      for (float c : coeff) {
+        if (!std::isfinite(c)) fail(PPRT_ERROR_INVALID_ARGUMENT, "transport row " + std::to_string(r) + " is not finite");
+        const uint32_t b = binOf(c);
+        counts[k][b] += 1;
+        energy[k][b] += double(c) * c;
+      }
+    }
+  });
+  std::vector<uint64_t> count(kBins, 0);
+  std::vector<double> binEnergy(kBins, 0.0);
+  for (size_t k = 0; k < threads; ++k)
+    for (uint32_t b = 0; b < kBins; ++b) {
+      count[b] += counts[k][b];
+      binEnergy[b] += energy[k][b];
+    }
+  // The lowest bin kept. Zero coefficients (bin 0) are never kept.
+  uint32_t lowest = kBins;
+  if (budget.kind == HaarBudget::Kind::Keep) {
+    const uint64_t want = uint64_t(std::llround(budget.value * double(rows)));
+    uint64_t taken = 0;
+    while (lowest > 1 && taken < want) taken += count[--lowest];
+  } else {
+    double total = 0;
+    for (double e : binEnergy) total += e;
+    const double allowed = budget.value * budget.value * total;
+    double dropped = 0;
+    lowest = 1;
+    while (lowest < kBins && dropped + binEnergy[lowest] <= allowed) dropped += binEnergy[lowest++];
+  }
+
+  // Pass 2: masks, per-row counts and scales; pass 3: the values.
+  t.masks.assign(rows * words, 0);
+  t.scales.assign(rows, 0.0f);
+  std::vector<uint32_t> rowKept(rows, 0);
+  forRowRanges(rows, [&](size_t begin, size_t end, size_t) {
+    std::vector<float> coeff(cells), scratch(faceCells);
+    for (size_t r = begin; r < end; ++r) {
+      haarForwardRow(dense + r * cells, int(level), coeff.data(), scratch.data());
+      uint32_t* mask = t.masks.data() + r * words;
+      float largest = 0;
+      uint32_t n = 0;
+      for (uint32_t j = 0; j < cells; ++j)
+        if (binOf(coeff[j]) >= lowest) {
+          mask[j >> 5] |= 1u << (j & 31);
+          largest = std::max(largest, std::fabs(coeff[j]));
+          ++n;
+        }
+      rowKept[r] = n;
+      t.scales[r] = largest / kQuantMax;
+    }
+  });
+  t.offsets.assign(rows + 1, 0);
+  for (size_t r = 0; r < rows; ++r) t.offsets[r + 1] = t.offsets[r] + rowKept[r];
+  t.values.assign(t.offsets[rows], 0);
+  forRowRanges(rows, [&](size_t begin, size_t end, size_t) {
+    std::vector<float> coeff(cells), scratch(faceCells);
+    for (size_t r = begin; r < end; ++r) {
+      haarForwardRow(dense + r * cells, int(level), coeff.data(), scratch.data());
+      const uint32_t* mask = t.masks.data() + r * words;
+      const float inverse = t.scales[r] > 0 ? 1.0f / t.scales[r] : 0.0f;
+      int16_t* out = t.values.data() + t.offsets[r];
+      for (uint32_t j = 0; j < cells; ++j)
+        if ((mask[j >> 5] >> (j & 31)) & 1u)
+          *out++ = int16_t(std::lrint(std::max(-kQuantMax, std::min(kQuantMax, coeff[j] * inverse))));
+    }
+  });
+  return t;
+}
+
+void decompressHaarRow(const HaarTransport& t, size_t row, float* cells, float* scratch) {
+  std::vector<float> coeff(t.cells, 0.0f);
+  const uint32_t* mask = t.masks.data() + row * t.wordsPerRow();
+  const int16_t* q = t.values.data() + t.offsets[row];
+  for (uint32_t j = 0; j < t.cells; ++j)
+    if ((mask[j >> 5] >> (j & 31)) & 1u) coeff[j] = float(*q++) * t.scales[row];
+  haarInverseRow(coeff.data(), int(t.level), cells, scratch);
+}
+
+std::string haarTransportProblem(const HaarTransport& t) {
+  if (t.channels != 1 && t.channels != 3) return "channels " + std::to_string(t.channels);
+  if (t.level > 13 || t.cells != (6u << (2 * t.level))) return "level and cell count disagree";
+  const size_t rows = t.rows(), words = t.wordsPerRow();
+  if (t.scales.size() != rows) return "scales: " + std::to_string(t.scales.size()) + " for " + std::to_string(rows) + " rows";
+  if (t.masks.size() != rows * words) return "masks: " + std::to_string(t.masks.size()) + " words for " + std::to_string(rows) + " rows";
+  if (t.offsets.size() != rows + 1 || t.offsets[0] != 0) return "offsets do not match the rows";
+  const uint32_t tail = t.cells % 32;
+  for (size_t r = 0; r < rows; ++r) {
+    uint64_t n = 0;
+    const uint32_t* mask = t.masks.data() + r * words;
+    for (size_t w = 0; w < words; ++w) n += uint64_t(__builtin_popcount(mask[w]));
+    if (tail && (mask[words - 1] >> tail) != 0) return "row " + std::to_string(r) + " keeps coefficients past the last cell";
+    if (t.offsets[r + 1] != t.offsets[r] + n) return "row " + std::to_string(r) + "'s offset does not match its mask";
+    if (!std::isfinite(t.scales[r]) || t.scales[r] < 0) return "row " + std::to_string(r) + " has a bad scale";
+  }
+  if (t.offsets[rows] != t.values.size()) return "the masks keep " + std::to_string(t.offsets[rows]) + " values, the file holds " + std::to_string(t.values.size());
+  return {};
+}
+
+std::vector<float> haarLight(const float* lightCells, uint32_t level, uint32_t cellsPadded) {
+  const uint32_t cells = 6u << (2 * level);
+  std::vector<float> planar(size_t(3) * cellsPadded, 0.0f), channel(cells), scratch(size_t(1) << (2 * level));
+  for (uint32_t c = 0; c < 3; ++c) {
+    for (uint32_t j = 0; j < cells; ++j) channel[j] = lightCells[3 * size_t(j) + c];
+    haarForwardRow(channel.data(), int(level), planar.data() + size_t(c) * cellsPadded, scratch.data());
+  }
+  return planar;
+}
+
+std::vector<float> relightHaarReference(const HaarTransport& t, const float* lightCells) {
+  const std::vector<float> light = haarLight(lightCells, t.level, t.cells);
+  std::vector<float> rgb(size_t(3) * t.vertices, 0.0f);
+  const uint32_t words = t.wordsPerRow();
+  for (uint32_t v = 0; v < t.vertices; ++v)
+    for (uint32_t c = 0; c < 3; ++c) {
+      const size_t row = size_t(t.channels == 1 ? 0 : c) * t.vertices + v;
+      const uint32_t* mask = t.masks.data() + row * words;
+      const int16_t* q = t.values.data() + t.offsets[row];
+      double sum = 0;
+      for (uint32_t j = 0; j < t.cells; ++j)
+        if ((mask[j >> 5] >> (j & 31)) & 1u) sum += double(*q++) * light[size_t(c) * t.cells + j];
+      rgb[3 * size_t(v) + c] = float(sum * t.scales[row]);
+    }
+  return rgb;
+}
+
+}  // namespace pprt
