@@ -22,3 +22,8 @@ if(TARGET pprt-cluster)
   add_custom_target(cluster-bench COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/cluster_bench.sh ${CMAKE_BINARY_DIR}
     DEPENDS pprt-cluster USES_TERMINAL)
 endif()
+# Compact transports (issue 20): size against relight error and relight time per frame; CSV, and
+# bench/plot_compress.py for the plot.
+add_executable(pprt-bench-compress bench_compress.cpp)
+target_link_libraries(pprt-bench-compress PRIVATE pprt_core)
+target_compile_options(pprt-bench-compress PRIVATE ${PPRT_WARNINGS})

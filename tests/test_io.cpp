@@ -237,7 +237,7 @@ TEST_CASE("damaged transport files are rejected by name", "[io]") {
       else if (at < 12) CHECK_THAT(m, Contains("unsupported version"));
       else if (at >= 16) CHECK_THAT(m, Contains("header checksum mismatch"));
     }
-    CHECK_THAT(readError(flipped(8, 0x06)), Contains("unsupported version 7 (this build reads 1)"));
+    CHECK_THAT(readError(flipped(8, 0x06)), Contains("unsupported version 7 (this build reads 1 and 2)"));
   }
 
   SECTION("each byte of a block header") {
@@ -271,7 +271,7 @@ TEST_CASE("damaged transport files are rejected by name", "[io]") {
     std::string c = s;
     setU32(c, 8, 7);
     writeFile(bad, c);
-    CHECK_THAT(readError(bad), Contains("unsupported version 7 (this build reads 1)"));
+    CHECK_THAT(readError(bad), Contains("unsupported version 7 (this build reads 1 and 2)"));
     c = s;
     setU32(c, 32, 3);
     resealHeader(c);

@@ -55,8 +55,9 @@ struct CompressOptions {
   double keep = 0, error = 0;
   void add(CLI::App* cmd, bool required);
   bool enabled() const;
-  // A compact copy of t; keep is clamped to t's cells (a coarse progressive level keeps all).
-  pprt::TransportRef apply(const pprt::TransportRef& t) const;
+  // A compact copy of t; clampToCells: a keep past t's cells keeps them all (the coarse levels of a
+  // progressive bake), else it is an error.
+  pprt::TransportRef apply(const pprt::TransportRef& t, bool clampToCells) const;
 };
 
 // A committed device: deviceSelector empty for the default ($PPRT_DEVICE, else PoCL's CPU device).

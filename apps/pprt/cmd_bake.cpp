@@ -50,7 +50,7 @@ int onLevelUnchecked(LevelWriter* w, PPRTTransport transport, const PPRTLevelInf
   std::string path = levelPath(w->args->output, info->level);
   // The last level is written once the bake returns, as T.pprt with the whole report, and T.L{R}.pprt
   // becomes a second name of that file (runBake below).
-  if (w->args->compress.enabled()) t = w->args->compress.apply(t);
+  if (w->args->compress.enabled()) t = w->args->compress.apply(t, true);
   if (info->level != w->args->level) pprt::check(pprtSaveTransport(t.get(), path.c_str()), w->dev->get());
   else w->last = t;  // compressed once: runBake saves it
   if (!w->args->quiet)
@@ -119,7 +119,7 @@ int runBake(BakeArgs& a) {
   pprt::TransportRef transport(out);
   const double bakeMs = msSince(bakeStart);
   progress.finish();
-  if (a.compress.enabled()) transport = writer.last ? writer.last : a.compress.apply(transport);
+  if (a.compress.enabled()) transport = writer.last ? writer.last : a.compress.apply(transport, true);
   const Clock::time_point saveStart = Clock::now();
   pprt::check(pprtSaveTransport(transport.get(), a.output.c_str()), dev.get());
   if (a.progressive) {

@@ -17,7 +17,7 @@ void addCompressCommand(CLI::App& app, std::function<int()>& run) {
     run = [] {
       pprt::DeviceRef dev = openDevice();
       pprt::TransportRef dense = pprt::loadTransport(dev, input);
-      pprt::TransportRef t = compress.apply(dense);
+      pprt::TransportRef t = compress.apply(dense, false);
       t.save(output);
       if (!quiet) {
         const double denseBytes = 4.0 * double(dense.getInt("channels") * dense.getInt("vertices") * dense.getInt("cells"));
@@ -44,8 +44,8 @@ void CompressOptions::add(CLI::App* cmd, bool required) {
 
 bool CompressOptions::enabled() const { return keep > 0 || error > 0; }
 
-pprt::TransportRef CompressOptions::apply(const pprt::TransportRef& t) const {
-  if (keep > 0) return t.compress("keep", std::min<double>(keep, double(t.getInt("cells"))));
+pprt::TransportRef CompressOptions::apply(const pprt::TransportRef& t, bool clampToCells) const {
+  if (keep > 0) return t.compress("keep", clampToCells ? std::min<double>(keep, double(t.getInt("cells"))) : keep);
   if (error > 0) return t.compress("error", error);
   throw std::runtime_error("give --keep K or --error E");
 }

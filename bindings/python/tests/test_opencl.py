@@ -132,3 +132,14 @@ def test_device_array_checks(cl_queue, shared):
             cla.zeros(cl_queue, (shared.cell_count, 3), np.float32),
             out=cla.zeros(cl_queue, (shared.vertex_count, 2), np.float32),
         )
+
+
+def test_compact_transport_relights_pyopencl_arrays(shared, cl_queue):
+    """A compact transport takes the same zero-copy device path: light and output stay on the device."""
+    c = shared.compress(keep=32)
+    rng = np.random.default_rng(9)
+    light = rng.uniform(0.0, 2.0, (shared.cell_count, 3)).astype(np.float32)
+    out = cla.zeros(cl_queue, (shared.vertex_count, 3), np.float32)
+    result = c.relight(cla.to_device(cl_queue, light), queue=cl_queue, out=out)
+    assert result is out
+    np.testing.assert_allclose(out.get(), c.relight(light), rtol=1e-5, atol=1e-6)
