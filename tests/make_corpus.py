@@ -487,7 +487,7 @@ def pprts(out):
     bad(out, k, "pprt/wrong_magic.pprt", b"PPRX" + good[4:], "magic")
     bad(out, k, "pprt/ply_magic.pprt", b"ply\nformat ascii 1.0\n" + good[21:], "magic")
     bad(out, k, "pprt/garbage.pprt", garbage(200, 11), "magic")
-    bad(out, k, "pprt/future_version.pprt", pprt_file(header_kw={"version": 2}), "version")
+    bad(out, k, "pprt/future_version.pprt", pprt_file(header_kw={"version": 3}), "version")
     bad(out, k, "pprt/version_zero.pprt", pprt_file(header_kw={"version": 0}), "version")
     bad(out, k, "pprt/bad_header_crc.pprt", good[:20] + bytes([good[20] ^ 1]) + good[21:], "checksum")
     bad(out, k, "pprt/header_crc_zeroed.pprt", pprt_file(header_kw={"fix_crc": False}), "checksum")
