@@ -106,17 +106,17 @@ TEST_CASE("compression keeps the budget, the largest coefficients and bounded er
       HaarTransport t = compressHaar(dense.data(), vertices, level, channels, {HaarBudget::Kind::Keep, keep});
       CHECK(haarTransportProblem(t).empty());
       const double want = keep * double(rows);
-      // Thresholds move in steps of 1/128 octave: the count is met and overshoots by little.
-      CHECK(double(t.kept()) >= want);
-      CHECK(double(t.kept()) <= want * 1.02 + 8);
-      // Every coefficient kept is at least as large as any dropped one (up to the bin width).
+      // The budget exactly: whole bins above the threshold, the rest from the boundary bin.
+      CHECK(double(t.kept()) == want);
+      // Every coefficient kept is at least as large as any dropped one, up to the bin width (2^(1/128)
+      // = 1.0054: inside the boundary bin, row order decides).
       const float threshold = magnitudes[size_t(want) - 1];
       for (size_t r = 0; r < rows; ++r) {
         haarForwardRow(dense.data() + r * cells, level, coeff.data(), scratch.data());
         for (uint32_t j = 0; j < cells; ++j) {
           const bool kept = (t.masks[r * t.wordsPerRow() + j / 32] >> (j % 32)) & 1u;
-          if (kept) REQUIRE(std::fabs(coeff[j]) >= threshold * 0.99f);
-          else REQUIRE(std::fabs(coeff[j]) <= threshold);
+          if (kept) REQUIRE(std::fabs(coeff[j]) >= threshold / 1.0055f);
+          else REQUIRE(std::fabs(coeff[j]) <= threshold * 1.0055f);
         }
       }
     }

@@ -4,6 +4,7 @@
 #include <cmath>
 #include <cstring>
 #include <exception>
+#include <limits>
 #include <mutex>
 #include <string>
 #include <thread>
@@ -88,12 +89,16 @@ HaarTransport compressHaar(const float* dense, uint32_t vertices, uint32_t level
       count[b] += counts[k][b];
       binEnergy[b] += energy[k][b];
     }
-  // The lowest bin kept. Zero coefficients (bin 0) are never kept.
+  // The lowest bin kept. Zero coefficients (bin 0) are never kept. Keep: the bins above it are kept
+  // whole and `boundary` more of its own, the first in row order (ties, e.g. the identical rows of
+  // unoccluded vertices, then cannot overshoot the budget). Error: whole bins.
   uint32_t lowest = kBins;
+  uint64_t boundary = std::numeric_limits<uint64_t>::max();
   if (budget.kind == HaarBudget::Kind::Keep) {
     const uint64_t want = uint64_t(std::llround(budget.value * double(rows)));
     uint64_t taken = 0;
     while (lowest > 1 && taken < want) taken += count[--lowest];
+    if (taken > want) boundary = count[lowest] - (taken - want);
   } else {
     double total = 0;
     for (double e : binEnergy) total += e;
@@ -103,36 +108,48 @@ HaarTransport compressHaar(const float* dense, uint32_t vertices, uint32_t level
     while (lowest < kBins && dropped + binEnergy[lowest] <= allowed) dropped += binEnergy[lowest++];
   }
 
-  // Pass 2: masks, per-row counts and scales; pass 3: the values.
-  t.masks.assign(rows * words, 0);
-  t.scales.assign(rows, 0.0f);
-  std::vector<uint32_t> rowKept(rows, 0);
+  // Pass 2: per row, how many lie above the boundary bin and in it; then who keeps what.
+  std::vector<uint32_t> above(rows, 0), inBoundary(rows, 0);
   forRowRanges(rows, [&](size_t begin, size_t end, size_t) {
     std::vector<float> coeff(cells), scratch(faceCells);
     for (size_t r = begin; r < end; ++r) {
       haarForwardRow(dense + r * cells, int(level), coeff.data(), scratch.data());
-      uint32_t* mask = t.masks.data() + r * words;
-      float largest = 0;
-      uint32_t n = 0;
-      for (uint32_t j = 0; j < cells; ++j)
-        if (binOf(coeff[j]) >= lowest) {
-          mask[j >> 5] |= 1u << (j & 31);
-          largest = std::max(largest, std::fabs(coeff[j]));
-          ++n;
-        }
-      rowKept[r] = n;
-      t.scales[r] = largest / kQuantMax;
+      for (float c : coeff) {
+        const uint32_t b = binOf(c);
+        above[r] += b > lowest;
+        inBoundary[r] += b == lowest;
+      }
     }
   });
+  std::vector<uint32_t> boundaryKept(rows, 0);
   t.offsets.assign(rows + 1, 0);
-  for (size_t r = 0; r < rows; ++r) t.offsets[r + 1] = t.offsets[r] + rowKept[r];
+  uint64_t boundaryLeft = boundary;
+  for (size_t r = 0; r < rows; ++r) {
+    boundaryKept[r] = uint32_t(std::min<uint64_t>(inBoundary[r], boundaryLeft));
+    boundaryLeft -= boundaryKept[r];
+    t.offsets[r + 1] = t.offsets[r] + above[r] + boundaryKept[r];
+  }
+  // Pass 3: masks, scales and values.
+  t.masks.assign(rows * words, 0);
+  t.scales.assign(rows, 0.0f);
   t.values.assign(t.offsets[rows], 0);
   forRowRanges(rows, [&](size_t begin, size_t end, size_t) {
     std::vector<float> coeff(cells), scratch(faceCells);
     for (size_t r = begin; r < end; ++r) {
       haarForwardRow(dense + r * cells, int(level), coeff.data(), scratch.data());
-      const uint32_t* mask = t.masks.data() + r * words;
-      const float inverse = t.scales[r] > 0 ? 1.0f / t.scales[r] : 0.0f;
+      uint32_t* mask = t.masks.data() + r * words;
+      uint32_t fromBoundary = boundaryKept[r];
+      float largest = 0;
+      for (uint32_t j = 0; j < cells; ++j) {
+        const uint32_t b = binOf(coeff[j]);
+        if (b > lowest || (b == lowest && fromBoundary > 0)) {
+          if (b == lowest) --fromBoundary;
+          mask[j >> 5] |= 1u << (j & 31);
+          largest = std::max(largest, std::fabs(coeff[j]));
+        }
+      }
+      t.scales[r] = largest / kQuantMax;
+      const float inverse = largest > 0 ? kQuantMax / largest : 0.0f;
       int16_t* out = t.values.data() + t.offsets[r];
       for (uint32_t j = 0; j < cells; ++j)
         if ((mask[j >> 5] >> (j & 31)) & 1u)

@@ -31,7 +31,7 @@ def test_compress_budget_and_relight_error(small_transport, device):
         assert c.compact and not small_transport.compact
         assert c.shape == small_transport.shape
         rows = small_transport.channels * small_transport.vertex_count
-        assert keep * rows <= c.coefficient_count <= 1.03 * keep * rows + 8
+        assert c.coefficient_count == keep * rows
         assert c.stored_bytes < small_transport.stored_bytes == small_transport.nbytes
         got = c.relight(light)
         errors.append(np.linalg.norm(got - exact) / np.linalg.norm(exact))
@@ -42,18 +42,23 @@ def test_compress_budget_and_relight_error(small_transport, device):
     assert errors[0] > errors[1] > errors[2]
 
 
-def test_reconstruction_keeps_the_largest_haar_coefficients(small_transport):
+def test_reconstruction_is_the_best_n_term_approximation(small_transport):
+    """For the number of coefficients it keeps, the reconstruction's error is the optimal one: the
+    energy of all but that many largest Haar coefficients over the whole transport (a numpy sort),
+    up to the 16-bit rounding of the values kept."""
     level = small_transport.level
     n = 4**level
-    dense = small_transport.to_numpy()
-    c = small_transport.compress(keep=small_transport.cell_count // 4)
-    rec = c.to_numpy()
-    coeff = np.array([[_haar_face(row[f * n : (f + 1) * n], level) for f in range(6)] for row in dense.reshape(-1, 6 * n)])
-    coeff_rec = np.array([[_haar_face(row[f * n : (f + 1) * n], level) for f in range(6)] for row in rec.reshape(-1, 6 * n)])
-    kept = np.abs(coeff_rec) > 0
-    # One threshold for all rows: every kept coefficient is at least as large as every dropped one
-    # (up to the 1/128-octave bins and 16-bit rounding).
-    assert np.abs(coeff[kept]).min() >= 0.99 * np.abs(coeff[~kept]).max()
+    dense = small_transport.to_numpy().reshape(-1, 6 * n).astype(np.float64)
+    coeff = np.array([np.concatenate([_haar_face(row[f * n : (f + 1) * n], level) for f in range(6)]) for row in dense])
+    magnitudes = np.sort(np.abs(coeff).ravel())[::-1]
+    for keep in (4, 24):
+        c = small_transport.compress(keep=keep)
+        kept = c.coefficient_count
+        optimal = np.sqrt(np.sum(magnitudes[kept:] ** 2))
+        actual = np.linalg.norm(c.to_numpy().reshape(dense.shape) - dense)
+        # Half a step per kept value, each row's step its largest kept magnitude / 32767.
+        rounding = np.sqrt(np.sum((0.5 * np.abs(coeff).max(axis=1) / 32767) ** 2 * keep * 2))
+        assert optimal - 1e-7 <= actual <= optimal * 1.0001 + rounding, (keep, actual, optimal, rounding)
 
 
 def test_compact_file_and_errors(small_transport, tmp_path, device):
