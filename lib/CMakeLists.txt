@@ -41,7 +41,8 @@ pprt_module(pprt_sphere DIRS sphere LINKS pprt_base)
 pprt_module(pprt_scene DIRS scene LINKS pprt_base OpenMeshCore)
 pprt_module(pprt_envmap DIRS envmap LINKS pprt_sphere OpenEXR::OpenEXR PkgConfig::STB)
 pprt_module(pprt_io DIRS io LINKS pprt_base ZLIB::ZLIB)
-pprt_module(pprt_engine DIRS device visibility transport progressive api
+# sh (SH exports) sits in the engine: its C API tests need the whole library.
+pprt_module(pprt_engine DIRS device visibility transport progressive sh api
   EXTRA ${PPRT_EMBEDDED_CPP}
   LINKS pprt_sphere pprt_scene pprt_envmap pprt_io OpenCL::OpenCL embree)
 
