@@ -282,6 +282,32 @@ PPRT_API PPRTError pprtRelightCL(PPRTTransport transport, struct _cl_mem* light,
 /* PLY of docs/design.md, ".pprt files": geometry, float red green blue (radiance), nx ny nz. Atomic write. */
 PPRT_API PPRTError pprtSaveRadiancePLY(PPRTTransport transport, const float* rgb, size_t count, const char* path);
 
+/* ---- spherical harmonics --------------------------------------------------------------- */
+/* SH exports for real-time engines (docs/design.md, "SH exports"): a shader relights vertex v as
+ *   radiance[v][c] = sum_i coeffs[v][i][c] * rgb[i][c]      (c = r, g, b; i < order^2)
+ * with coeffs from pprtProjectTransportSH and rgb from pprtProjectEnvironmentSH (or any lighting
+ * projected onto the same basis).
+ * Basis: real, orthonormal spherical harmonics normalised as Ramamoorthi & Hanrahan 2001 (no
+ * Condon-Shortley phase), bands l = 0..order-1, index i = l*l + l + m (m = -l..l, Sloan 2002's order).
+ * Frame: pprt's world frame unchanged, (x, y, z) = (+X, +Y, +Z), +Y up, so the polar axis is +Z:
+ *   Y0 = 0.282095;  Y1 = 0.488603 y, Y2 = 0.488603 z, Y3 = 0.488603 x;
+ *   Y4 = 1.092548 xy, Y5 = 1.092548 yz, Y6 = 0.315392 (3z^2 - 1), Y7 = 1.092548 xz, Y8 = 0.546274 (x^2 - y^2).
+ * (R&H's prefilter.c frame is (X, Y, -Z): there the coefficients with l + m odd change sign: 2, 5, 7, ...)
+ * order: 2..10 (4..100 coefficients), else INVALID_ARGUMENT naming it.
+ * Both functions only read their handle: safe from any thread, concurrently with relights. */
+
+/* SH transfer of a transport: coeffs[(v * order^2 + i) * 3 + c] = sum_j T[c'][v][j] * Ybar_ij (c' = 0
+ * for a grey transport, whose three channels come out equal), where Ybar_ij is the mean of Y_i over
+ * cell j. So for band-limited lighting the SH dot product equals pprtRelightArray of that lighting's
+ * cell means exactly (to float rounding). count = vertices * order^2 * 3 floats, [vertex][i][rgb].
+ * Costs vertices * cells * order^2 multiply-adds (the cell means are computed once per level and
+ * order, then kept). */
+PPRT_API PPRTError pprtProjectTransportSH(PPRTTransport transport, int order, float* coeffs, size_t count);
+/* SH coefficients of a committed environment, rgb[i * 3 + c] = integral of L_c(w) Y_i(w) dw, of the map
+ * as stored (piecewise constant on its texels, each weighted by its exact solid angle; rotation and
+ * scale applied). count = order^2 * 3 floats, [i][rgb]. */
+PPRT_API PPRTError pprtProjectEnvironmentSH(PPRTEnvironment env, int order, float* rgb, size_t count);
+
 #ifdef __cplusplus
 }
 #endif

@@ -102,6 +102,12 @@ public:
     check(pprtProjectEnvironment(h_, level, rgb.data(), rgb.size()));
     return rgb;
   }
+  // SH coefficients of the map, order^2 * 3 floats, [i][rgb] (pprtProjectEnvironmentSH).
+  std::vector<float> projectSH(int order) const {
+    std::vector<float> rgb(order >= 0 ? size_t(order) * size_t(order) * 3 : 0);
+    check(pprtProjectEnvironmentSH(h_, order, rgb.data(), rgb.size()));
+    return rgb;
+  }
 };
 
 class TransportRef : public Ref<PPRTTransport, pprtRetainTransport, pprtReleaseTransport> {
@@ -130,6 +136,12 @@ public:
     std::vector<float> rgb(size_t(3 * getInt("vertices")));
     check(pprtRelightArray(h_, light.data(), light.size(), rgb.data(), rgb.size()));
     return rgb;
+  }
+  // SH transfer, vertices * order^2 * 3 floats, [vertex][i][rgb] (pprtProjectTransportSH).
+  std::vector<float> projectSH(int order) const {
+    std::vector<float> v(order >= 0 ? size_t(getInt("vertices")) * size_t(order) * size_t(order) * 3 : 0);
+    check(pprtProjectTransportSH(h_, order, v.data(), v.size()));
+    return v;
   }
   void save(const std::string& path) const { check(pprtSaveTransport(h_, path.c_str())); }
   void saveRadiancePLY(const std::vector<float>& rgb, const std::string& path) const {

@@ -13,6 +13,8 @@
 #include "api/handles.h"
 #include "io/pprt_file.h"
 #include "pprt/pprt.h"
+#include "sh/sh_basis.h"
+#include "sh/sh_project.h"
 #include "sphere/cells.h"
 
 using namespace pprt;
@@ -100,6 +102,15 @@ void copyOut(const std::vector<float>& src, float* dst, size_t count, const char
     fail(PPRT_ERROR_INVALID_ARGUMENT, std::string(what) + ": count is " + std::to_string(count) + ", expected " +
                                           std::to_string(src.size()));
   std::memcpy(dst, src.data(), src.size() * sizeof(float));
+}
+
+// The dense transport floats ([channel][vertex][cell]) of a handle, valid during fn(floats, transport).
+// The one place the SH export reads them, so another stored form of the transport (e.g. a compact
+// one) is expanded here and nowhere else.
+template <typename Fn>
+void withDenseTransport(const PPRTTransportImpl& handle, Fn&& fn) {
+  const Transport& t = *handle.transport;
+  t.withHostView([&](const float* dense) { fn(dense, t); });
 }
 
 PPRTTransport wrapTransport(PPRTDevice device, std::shared_ptr<Transport> t) {
@@ -1119,6 +1130,32 @@ PPRTError pprtSaveRadiancePLY(PPRTTransport transport, const float* rgb, size_t 
   for (size_t i = 0; i < count; ++i)
     if (!std::isfinite(rgb[i])) fail(PPRT_ERROR_INVALID_ARGUMENT, "radiance of vertex " + std::to_string(i / 3) + " is not finite");
   writeRadiancePly(path, t.positions, t.normals, t.triangles, std::vector<float>(rgb, rgb + count));
+  PPRT_CATCH
+}
+
+// ---- spherical harmonics -------------------------------------------------------------------
+
+PPRTError pprtProjectTransportSH(PPRTTransport transport, int order, float* coeffs, size_t count) {
+  PPRT_TRY(deviceOf(transport))
+  PPRT_CHECK_NULL(transport, "transport");
+  PPRT_CHECK_NULL(coeffs, "coeffs");
+  checkShOrder(order);
+  const size_t expected = size_t(transport->transport->vertices) * size_t(shCount(order)) * 3;
+  if (count != expected)
+    fail(PPRT_ERROR_INVALID_ARGUMENT, "count is " + std::to_string(count) + ", expected vertices * order^2 * 3 = " +
+                                          std::to_string(expected));
+  withDenseTransport(*transport, [&](const float* dense, const Transport& t) {
+    std::vector<float> out = projectTransportSH(dense, t.channels, t.vertices, int(t.level), order);
+    std::memcpy(coeffs, out.data(), out.size() * sizeof(float));
+  });
+  PPRT_CATCH
+}
+
+PPRTError pprtProjectEnvironmentSH(PPRTEnvironment env, int order, float* rgb, size_t count) {
+  PPRT_TRY(deviceOf(env))
+  PPRT_CHECK_NULL(env, "environment");
+  checkShOrder(order);
+  copyOut(projectEnvironmentSH(*committedMap(env), order), rgb, count, "environment SH projection");
   PPRT_CATCH
 }
 
