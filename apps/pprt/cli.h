@@ -23,6 +23,7 @@ void addReferenceCommand(CLI::App& app, std::function<int()>& run);
 void addRenderCommand(CLI::App& app, std::function<int()>& run);
 void addEnvCommand(CLI::App& app, std::function<int()>& run);
 void addViewCommand(CLI::App& app, std::function<int()>& run);
+void addExportCommand(CLI::App& app, std::function<int()>& run);
 
 // Set by SIGINT/SIGTERM; progress callbacks return 0 (cancel) once it is set.
 extern std::atomic<bool> interrupted;

@@ -15,6 +15,7 @@ int main(int argc, char** argv) {
   cli::addRenderCommand(app, run);
   cli::addEnvCommand(app, run);
   cli::addViewCommand(app, run);
+  cli::addExportCommand(app, run);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

@@ -78,6 +78,11 @@ PPRTError pprtDrawImageText(uint8_t* srgb, int width, int height, int x, int y, 
 PPRTError pprtWriteImagePNG(const char* path, const uint8_t* srgb, int width, int height);
 PPRTError pprtWriteImageEXR(const char* path, const float* rgb, int width, int height);
 
+/* ---- files ----------------------------------------------------------------------------- */
+/* Writes bytes to path atomically (a temporary in the same folder, fsynced, renamed; a failed write
+ * leaves no file and removes the temporary). PPRT_ERROR_IO naming the file on failure. */
+PPRTError pprtWriteFileAtomically(const char* path, const void* data, size_t bytes);
+
 /* ---- reference (ground truth) ---------------------------------------------------------- */
 /* How pprtReferenceRadiance draws directions. Continuations are always cosine-weighted about the
  * shading normal. COSINE: nothing else (escaping rays see the environment). MIS: at every surface
