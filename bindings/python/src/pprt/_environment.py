@@ -118,6 +118,18 @@ class Environment(_Handle):
         _check(lib.pprtProjectEnvironment(self._h, int(level), _floats(out), out.size), self._dp)
         return out
 
+    def sh(self, order: int) -> np.ndarray:
+        """SH coefficients of the map: an (order**2, 3) float32 array, ``[i][rgb]``.
+
+        ``l[i, c]`` is the integral of the map's radiance times ``Y_i`` over the sphere: real,
+        orthonormal SH (Ramamoorthi & Hanrahan's normalisation), index ``i = l*l + l + m``, in pprt's
+        world frame (x, y, z) = (+X, +Y, +Z). ``order``: 2..10. See :meth:`Transport.sh`.
+        """
+        n = int(order)
+        out = np.empty((max(n, 0) ** 2, 3), dtype=np.float32)
+        _check(lib.pprtProjectEnvironmentSH(self._h, n, _floats(out), out.size), self._dp)
+        return out
+
     def __repr__(self) -> str:
         if self.closed:
             return "<pprt.Environment (closed)>"

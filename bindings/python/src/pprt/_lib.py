@@ -143,6 +143,9 @@ _signatures = {
     "pprtRelightCL": (_err, [_p, _p, c_size_t, _p, c_size_t, _p]),
     "pprtRelightArray": (_err, [_p, _P(c_float), c_size_t, _P(c_float), c_size_t]),
     "pprtSaveRadiancePLY": (_err, [_p, _P(c_float), c_size_t, c_char_p]),
+    # spherical harmonics
+    "pprtProjectTransportSH": (_err, [_p, c_int, _P(c_float), c_size_t]),
+    "pprtProjectEnvironmentSH": (_err, [_p, c_int, _P(c_float), c_size_t]),
 }
 
 for _name, (_restype, _argtypes) in _signatures.items():

@@ -212,6 +212,19 @@ class Transport(_Handle):
         out.add_event(cl.enqueue_marker(q))
         return out
 
+    def sh(self, order: int) -> np.ndarray:
+        """SH transfer per vertex: a (V, order**2, 3) float32 array, ``[vertex][i][rgb]``.
+
+        ``t[v, i, c] = sum_j T[c'][v][j] * Ybar[i, j]`` with ``Ybar[i, j]`` the mean of ``Y_i`` over
+        cell ``j`` (basis as :meth:`Environment.sh`; a grey transport gives three equal channels),
+        so a shader relights with ``(t * env.sh(order)).sum(axis=1)``, which equals
+        :meth:`relight` under band-limited lighting. ``order``: 2..10.
+        """
+        n = int(order)
+        out = np.empty((self.vertex_count, max(n, 0) ** 2, 3), dtype=np.float32)
+        _check(lib.pprtProjectTransportSH(self._h, n, _floats(out), out.size), self._dp)
+        return out
+
     # -- device buffer --
 
     @property
