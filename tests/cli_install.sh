@@ -18,7 +18,7 @@ if nm -D --defined-only "$lib" | awk '{print $3}' | grep -v '^pprt' | grep -v '^
 fi
 # The tools (lib/tools/pprt_tools.h: pictures, text, image writers, the reference tracer, the
 # measurement switches) are not libpprt's ABI: neither exported nor installed.
-tools='^pprt(RenderDefaultCamera|RenderImage|RenderEnvironmentImage|ImageAutoExposure|ToneMapImage|DrawImageText|WriteImagePNG|WriteImageEXR|ReferenceRadiance|SaveSceneRadiancePLY|ToolsSetBakeMeasurement)$'
+tools='^pprt(RenderDefaultCamera|RenderImage|RenderEnvironmentImage|ImageAutoExposure|ToneMapImage|DrawImageText|WriteImagePNG|WriteImageEXR|ReferenceRadiance|SaveSceneRadiancePLY|ToolsSetBakeMeasurement|WriteFileAtomically)$'
 if nm -D --defined-only "$lib" | awk '{print $3}' | grep -Eq "$tools"; then
   echo "tool symbols exported by libpprt:"; nm -D --defined-only "$lib" | awk '{print $3}' | grep -E "$tools"; exit 1
 fi
