@@ -29,13 +29,17 @@ struct Norms {
   }
 };
 
-// Gauss-Legendre, 4 points on [-1, 1]: exact for polynomials of degree 7.
-constexpr double kGaussX[4] = {-0.8611363115940526, -0.3399810435848563, 0.3399810435848563, 0.8611363115940526};
-constexpr double kGaussW[4] = {0.3478548451374538, 0.6521451548625461, 0.6521451548625461, 0.3478548451374538};
-// Sub-squares per cube-face axis, at least: a face is integrated as 8 x 8 squares of 4 x 4 Gauss points
-// (cells of level >= 3 are one square each). The integrand Y_i(d/|d|)/|d|^3 is analytic with its
-// nearest complex singularity at distance 1 from the face, so on squares of half-width <= 1/8 the
-// 4-point rule errs by ~16^-8 relative: far below float rounding for every band up to 9.
+// Gauss-Legendre, 6 points on [-1, 1]: exact for polynomials of degree 11.
+constexpr int kGauss = 6;
+constexpr double kGaussX[kGauss] = {-0.9324695142031521, -0.6612093864662645, -0.2386191860831969,
+                                    0.2386191860831969,  0.6612093864662645,  0.9324695142031521};
+constexpr double kGaussW[kGauss] = {0.1713244923791704, 0.3607615730481386, 0.4679139345726910,
+                                    0.4679139345726910, 0.3607615730481386, 0.1713244923791704};
+// Sub-squares per cube-face axis, at least: a face is integrated as 8 x 8 squares of 6 x 6 Gauss points
+// (cells of level >= 3 are one square each). On a square of width <= 0.25 (~0.25 rad) the integrand,
+// a band-l function (l <= 9) times the smooth Jacobian, is resolved far beyond the rule's degree 11:
+// the error, ~(l * 0.125)^12 / 12! relative, is below float rounding for every order up to 10 (the
+// 4-point rule left 1e-6 at order 10).
 constexpr int kMinSquaresPerFace = 8;
 
 std::vector<float> computeCellMeans(int level, int order) {
@@ -53,8 +57,8 @@ std::vector<float> computeCellMeans(int level, int order) {
         std::fill(acc.begin(), acc.end(), 0.0);
         for (int sv = 0; sv < k; ++sv)
           for (int su = 0; su < k; ++su)
-            for (int gv = 0; gv < 4; ++gv)
-              for (int gu = 0; gu < 4; ++gu) {
+            for (int gv = 0; gv < kGauss; ++gv)
+              for (int gu = 0; gu < kGauss; ++gu) {
                 const double a = -1 + side * (iu * k + su + 0.5 * (1 + kGaussX[gu]));
                 const double b = -1 + side * (iv * k + sv + 0.5 * (1 + kGaussX[gv]));
                 const Vec3 d = faceDirection(face, a, b);
