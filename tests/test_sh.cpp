@@ -25,6 +25,7 @@
 
 #include "api_util.h"
 #include "pprt/pprt.h"
+#include "pprt/pprt.hpp"
 #include "sh/sh_basis.h"
 #include "sphere/cells.h"
 #include "support.h"
@@ -454,6 +455,24 @@ TEST_CASE("SH calls reject bad orders, counts and handles, naming the value", "[
   CHECK(pprtProjectEnvironmentSH(e, 3, buf.data(), 26) == PPRT_ERROR_INVALID_ARGUMENT);
   CHECK(f.message().find("expected 27") != std::string::npos);
   pprtReleaseEnvironment(e);
+
+  // pprt.hpp: the same results, and pprt::Exception with the code and message.
+  pprtRetainTransport(t);
+  pprtRetainDevice(f.dev);
+  const pprt::TransportRef ref(t, f.dev);
+  CHECK(ref.projectSH(3) == transportSH(t, 3));
+  CHECK_THROWS_WITH(ref.projectSH(11), Catch::Contains("SH order 11 is not in 2..10"));
+  const pprt::DeviceRef dref(f.dev);
+  const pprt::EnvironmentRef env = dref.newEnvironment("constant:1,1,1");
+  CHECK_THROWS_WITH(env.projectSH(3), Catch::Contains("pprtCommitEnvironment"));
+  pprtCommitEnvironment(env.get());
+  CHECK(env.projectSH(2) == environmentSH(env.get(), 2));
+  try {
+    env.projectSH(1);
+    FAIL("order 1 accepted");
+  } catch (const pprt::Exception& x) {
+    CHECK(x.code() == PPRT_ERROR_INVALID_ARGUMENT);
+  }
   pprtReleaseTransport(t);
 }
 
