@@ -4,11 +4,16 @@
 // the relative RMSE of the relit radiance against the dense relight (||r - r_dense|| / ||r_dense||
 // over every vertex and channel) and the relight time per frame on the OpenCL device (median of
 // --frames runs, light and output on the device, clFinish included) for dense and compact forms.
+// Then SH transfer of orders 2..10 (pprt export --sh N; size = channels * vertices * N^2 floats, the
+// grey transport's one channel) relit with each map's SH projection, sum_i t_i l_i: its error against
+// the same dense relight (the band limit's error), and the time of that sum per frame on the host
+// (one thread, float; what a vertex shader does).
 // Reads meshes and maps from --data (default $PPRT_DATA_DIR, else ../shared/data) and says so.
 // Writes CSV (bench/plot_compress.py draws it). Uses internals.
 //
 // pprt-bench-compress [--data DIR] [--meshes bun_zipper.ply,dragon_vrip_res3.ply] [--levels 4,5]
-//                     [--bounces 2] [--frames 15] [--csv FILE]
+//                     [--bounces 2] [--frames 15] [--keep F,F,...] [--sh N,N,... | --sh 0] [--csv FILE]
+// (--keep: budgets as fractions of the cells kept per vertex; --sh 0: no SH rows)
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -23,6 +28,8 @@
 #include "device/opencl.h"
 #include "envmap/envmap.h"
 #include "scene/scene.h"
+#include "sh/sh_basis.h"
+#include "sh/sh_project.h"
 #include "sphere/cells.h"
 #include "transport/bake.h"
 #include "transport/transport.h"
@@ -75,6 +82,9 @@ int main(int argc, char** argv) {
   std::vector<std::string> meshes = {"bun_zipper.ply", "dragon_vrip_res3.ply"};
   std::vector<int> levels = {4, 5};
   int bounces = 2, frames = 15;
+  // Budgets as fractions of the cells kept per vertex (K = fraction * cells); SH orders.
+  std::vector<int> orders = {2, 3, 4, 6, 8, 10};
+  std::vector<double> fractions = {1.0 / 128, 1.0 / 64, 1.0 / 32, 1.0 / 16, 1.0 / 8, 3.0 / 16, 1.0 / 4, 3.0 / 8};
   for (int i = 1; i < argc; ++i) {
     std::string a = argv[i];
     auto next = [&] { return i + 1 < argc ? std::string(argv[++i]) : std::string(); };
@@ -86,17 +96,22 @@ int main(int argc, char** argv) {
     } else if (a == "--bounces") bounces = std::stoi(next());
     else if (a == "--frames") frames = std::max(1, std::stoi(next()));
     else if (a == "--csv") csv = next();
-    else {
+    else if (a == "--keep") {
+      fractions.clear();
+      for (const std::string& f : split(next())) fractions.push_back(std::stod(f));
+    } else if (a == "--sh") {
+      orders.clear();
+      for (const std::string& o : split(next()))
+        if (std::stoi(o) > 0) orders.push_back(std::stoi(o));
+    } else {
       std::fprintf(stderr,
                    "usage: pprt-bench-compress [--data DIR] [--meshes a.ply,b.ply] [--levels 4,5] [--bounces 2] "
-                   "[--frames 15] [--csv FILE]\n");
+                   "[--frames 15] [--keep F,...] [--sh N,... | 0] [--csv FILE]\n");
       return 2;
     }
   }
   const std::vector<std::pair<std::string, std::string>> maps = {
       {"rnl", "rnl_cross.hdr"}, {"stpeters", "stpeters_cross.hdr"}, {"grace", "grace_cross.hdr"}};
-  // Budgets as fractions of the cells kept per vertex (K = fraction * cells).
-  const std::vector<double> fractions = {1.0 / 128, 1.0 / 64, 1.0 / 32, 1.0 / 16, 1.0 / 8, 3.0 / 16, 1.0 / 4, 3.0 / 8};
   try {
     std::printf("pprt-bench-compress: data from %s (meshes/, envmaps/); %d bounces, grey 0.8; %d threads\n", data.c_str(),
                 bounces, hardwareThreads());
@@ -105,6 +120,8 @@ int main(int argc, char** argv) {
     std::printf("device: %s\n", dev->name().c_str());
     std::vector<EnvironmentMap> envs;
     for (const auto& m : maps) envs.push_back(loadEnvironment(data + "/envmaps/" + m.second));
+    std::vector<std::vector<float>> envSH;  // per map, order 10: [i][rgb]; lower orders are prefixes
+    for (const auto& e : envs) envSH.push_back(projectEnvironmentSH(e, 10));
     FILE* out = std::fopen(csv.c_str(), "w");
     if (!out) throw std::runtime_error("cannot write " + csv);
     std::fprintf(out, "mesh,vertices,level,cells,form,keep_fraction,kept_per_row,bytes,size_pct,map,rel_rmse_pct,relight_ms,"
@@ -153,6 +170,49 @@ int main(int argc, char** argv) {
           std::printf("  %-8.4f %9.1f %8.2f %9.1f  %-28s %7.2f ms %7.0f ms\n", f, perRow, sizePct,
                       compact->storedBytes() / 1048576.0, errs.c_str(), ms, compressMs);
           std::fflush(stdout);
+        }
+        std::vector<float> denseFloats(dense.floatCount());
+        dense.read(denseFloats.data());
+        for (int order : orders) {
+          Timer st;
+          const std::vector<float> sh = projectTransportSH(denseFloats.data(), dense.channels, dense.vertices, level, order);
+          const double projectMs = st.ms();
+          const int n = shCount(order);
+          const size_t bytes = size_t(dense.channels) * dense.vertices * size_t(n) * sizeof(float);
+          const double sizePct = 100.0 * double(bytes) / double(dense.bytes());
+          std::string errs;
+          double ms = 0;
+          for (size_t m = 0; m < maps.size(); ++m) {
+            std::vector<float> rgb(size_t(3) * dense.vertices);
+            std::vector<double> times;
+            for (int f = 0; f < (m == 1 ? frames : 1); ++f) {
+              Timer rt;
+              for (uint32_t v = 0; v < dense.vertices; ++v) {
+                const float* t = sh.data() + size_t(v) * n * 3;
+                float r = 0, g = 0, b = 0;
+                for (int i = 0; i < n; ++i) {
+                  r += t[3 * i] * envSH[m][3 * i];
+                  g += t[3 * i + 1] * envSH[m][3 * i + 1];
+                  b += t[3 * i + 2] * envSH[m][3 * i + 2];
+                }
+                rgb[3 * v] = r;
+                rgb[3 * v + 1] = g;
+                rgb[3 * v + 2] = b;
+              }
+              times.push_back(rt.ms());
+            }
+            std::sort(times.begin(), times.end());
+            const double mapMs = times[times.size() / 2];  // St. Peter's: median of --frames; the others one run
+            if (m == 1) ms = mapMs;
+            const double e = 100.0 * relativeRmse(rgb, reference[m]);
+            char buf[32];
+            std::snprintf(buf, sizeof buf, "%s%.3f", m ? " / " : "", e);
+            errs += buf;
+            std::fprintf(out, "%s,%u,%d,%u,sh%d,0,%d,%zu,%.3f,%s,%.4f,%.3f,%.0f,%.0f\n", meshName.c_str(), dense.vertices,
+                         level, dense.cells, order, n, bytes, sizePct, maps[m].first.c_str(), e, mapMs, projectMs, bakeMs);
+          }
+          std::printf("  SH %-5d %9d %8.2f %9.1f  %-28s %7.2f ms %7.0f ms (host sum; projection)\n", order, n, sizePct,
+                      bytes / 1048576.0, errs.c_str(), ms, projectMs);
         }
       }
     }

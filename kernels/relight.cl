@@ -77,17 +77,22 @@ __kernel void pprt_relight_haar(__global const uint* masks, __global const short
     ulong row = (ulong)c * vertices + v;
     __global const uint* mask = masks + row * words;
     __global const short* q = values + offsets[row];
-    float4 acc = (float4)(0.0f);
+    // Two accumulators, two bits per step: the additions of one do not wait on the other's.
+    float4 acc0 = (float4)(0.0f), acc1 = (float4)(0.0f);
     for (uint w = 0; w < words; ++w) {
       uint bits = mask[w];
       __global const float4* l = light + 32 * w;
       while (bits) {
-        uint b = 31 - clz(bits & (0u - bits));
+        uint b0 = 31 - clz(bits & (0u - bits));
         bits &= bits - 1;
-        acc += (float)(*q++) * l[b];
+        acc0 += (float)(*q++) * l[b0];
+        if (!bits) break;
+        uint b1 = 31 - clz(bits & (0u - bits));
+        bits &= bits - 1;
+        acc1 += (float)(*q++) * l[b1];
       }
     }
-    acc *= scales[row];
+    float4 acc = (acc0 + acc1) * scales[row];
     if (channels == 1) result = acc;
     else if (c == 0) result.x = acc.x;
     else if (c == 1) result.y = acc.y;
