@@ -1,0 +1,44 @@
+#!/usr/bin/env bash
+# Bake time and peak memory against vertex count and level (issue 20, item 3): the bunny as it is
+# and midpoint-subdivided once and twice (bench/subdivide_mesh.py: 140,235 and 557,164 vertices), at
+# level 4, and the bunny at level 5; 2 bounces, grey 0.8, one process each, dense and with
+# --compress-keep (a quarter of the cells). Prints a table and writes CSV.
+#   bench/scaling.sh BUILD_DIR [OUT.csv]      (reads the bunny from $PPRT_DATA_DIR, default ../shared/data)
+set -euo pipefail
+build=${1:?usage: bench/scaling.sh BUILD_DIR [OUT.csv]}
+csv=${2:-scaling.csv}
+root=$(cd "$(dirname "$0")/.." && pwd)
+data="${PPRT_DATA_DIR:-$(cd "$root/.." && pwd)/shared/data}"
+bunny="$data/meshes/bun_zipper.ply"
+[ -f "$bunny" ] || { echo "scaling.sh: no bunny at $bunny (set PPRT_DATA_DIR)" >&2; exit 1; }
+python=${PYTHON:-python3}
+work=$(mktemp -d)
+trap 'rm -rf "$work"' EXIT
+echo "scaling.sh: bunny from $bunny; $(lscpu | sed -n 's/^Model name: *//p'), $(nproc) cores"
+"$python" "$root/bench/subdivide_mesh.py" "$bunny" "$work/s1.ply" --times 1
+"$python" "$root/bench/subdivide_mesh.py" "$bunny" "$work/s2.ply" --times 2
+echo "mesh,vertices,level,form,bake_ms,peak_mib,transport_mib,stored_mib" > "$csv"
+printf "%-10s %9s %5s %-8s %10s %10s %12s %10s\n" mesh vertices level form "bake s" "peak MiB" "dense MiB" "kept MiB"
+run() {  # name mesh level form
+  local name=$1 mesh=$2 level=$3 form=$4 cells extra=()
+  cells=$((6 << (2 * level)))
+  [ "$form" = compact ] && extra=(--compress-keep $((cells / 4)))
+  "$build/apps/pprt" bake "$mesh" --level "$level" --bounces 2 -o "$work/T.pprt" "${extra[@]}" > "$work/log" 2>&1
+  local vertices bake peak dense stored
+  vertices=$(sed -n "s/^scene: \([0-9,]*\) vertices.*/\1/p" "$work/log" | head -1 | tr -d ,)
+  bake=$(sed -n 's/.*| bake \([0-9.]*\) ms.*/\1/p' "$work/log")
+  peak=$(sed -n 's/.*process peak RSS \([0-9.]*\) MiB.*/\1/p' "$work/log")
+  dense=$(sed -n 's/.*than the \([0-9.]*\) MiB transport.*/\1/p' "$work/log")
+  stored=$(sed -n 's/.* \([0-9.]*\) MiB in memory.*/\1/p' "$work/log")
+  stored=${stored:-$dense}
+  echo "$name,$vertices,$level,$form,$bake,$peak,$dense,$stored" >> "$csv"
+  printf "%-10s %9s %5s %-8s %10.1f %10.0f %12.1f %10.1f\n" "$name" "$vertices" "$level" "$form" "$(echo "$bake / 1000" | bc -l)" \
+    "$peak" "$dense" "$stored"
+}
+for form in dense compact; do
+  run bunny "$bunny" 4 $form
+  run bunny-s1 "$work/s1.ply" 4 $form
+  run bunny-s2 "$work/s2.ply" 4 $form
+  run bunny "$bunny" 5 $form
+done
+echo "wrote $csv"
