@@ -38,16 +38,56 @@ void forRowRanges(size_t rows, F f) {
 
 // Magnitudes are binned by their float bits' top 16 (sign dropped): 2^7 bins per octave, monotone
 // in |c|, so a threshold found on bins is a threshold on magnitudes.
-constexpr uint32_t kBins = 1u << 15;
+constexpr uint32_t kBins = kHaarBins;
 inline uint32_t binOf(float c) {
   uint32_t bits;
   std::memcpy(&bits, &c, 4);
   return (bits & 0x7fffffffu) >> 16;
 }
 
-constexpr float kQuantMax = 32767.0f;
-
 }  // namespace
+
+void checkHaarBudget(const HaarBudget& budget, uint32_t level) {
+  const uint32_t cells = 6u << (2 * level);
+  if (budget.kind == HaarBudget::Kind::Keep && !(budget.value >= 1 && budget.value <= cells))
+    fail(PPRT_ERROR_INVALID_ARGUMENT, "keep must be in 1.." + std::to_string(cells) +
+                                          " (coefficients per vertex and channel at level " + std::to_string(level) +
+                                          "), got " + std::to_string(budget.value));
+  if (budget.kind == HaarBudget::Kind::Error && !(budget.value > 0 && budget.value < 1))
+    fail(PPRT_ERROR_INVALID_ARGUMENT, "error must be in (0, 1) (relative L2 error of the transport), got " +
+                                          std::to_string(budget.value));
+}
+
+HaarThreshold haarThreshold(const std::vector<uint64_t>& count, const std::vector<double>& binEnergy, uint64_t rows,
+                            const HaarBudget& budget) {
+  // Keep: the bins above `lowest` are kept whole and `boundary` more of its own, the first in row
+  // order (ties, e.g. the identical rows of unoccluded vertices, then cannot overshoot the budget).
+  // Error: whole bins. Zero coefficients (bin 0) are never kept.
+  HaarThreshold t{kBins, std::numeric_limits<uint64_t>::max()};
+  if (budget.kind == HaarBudget::Kind::Keep) {
+    const uint64_t want = uint64_t(std::llround(budget.value * double(rows)));
+    uint64_t taken = 0;
+    while (t.lowest > 1 && taken < want) taken += count[--t.lowest];
+    if (taken > want) t.boundary = count[t.lowest] - (taken - want);
+  } else {
+    double total = 0;
+    for (double e : binEnergy) total += e;
+    const double allowed = budget.value * budget.value * total;
+    double dropped = 0;
+    t.lowest = 1;
+    while (t.lowest < kBins && dropped + binEnergy[t.lowest] <= allowed) dropped += binEnergy[t.lowest++];
+  }
+  return t;
+}
+
+float haarRowScale(float largest) { return largest / kHaarQuantMax; }
+
+int16_t haarQuantise(float c, float largest) {
+  const float inverse = largest > 0 ? kHaarQuantMax / largest : 0.0f;
+  return int16_t(std::lrint(std::max(-kHaarQuantMax, std::min(kHaarQuantMax, c * inverse))));
+}
+
+uint32_t haarMagnitudeBin(float c) { return binOf(c); }
 
 HaarTransport compressHaar(const float* dense, uint32_t vertices, uint32_t level, uint32_t channels,
                            const HaarBudget& budget) {
@@ -58,13 +98,7 @@ HaarTransport compressHaar(const float* dense, uint32_t vertices, uint32_t level
   t.channels = channels;
   const uint32_t cells = t.cells, words = t.wordsPerRow(), faceCells = 1u << (2 * level);
   const size_t rows = t.rows();
-  if (budget.kind == HaarBudget::Kind::Keep && !(budget.value >= 1 && budget.value <= cells))
-    fail(PPRT_ERROR_INVALID_ARGUMENT, "keep must be in 1.." + std::to_string(cells) +
-                                          " (coefficients per vertex and channel at level " + std::to_string(level) +
-                                          "), got " + std::to_string(budget.value));
-  if (budget.kind == HaarBudget::Kind::Error && !(budget.value > 0 && budget.value < 1))
-    fail(PPRT_ERROR_INVALID_ARGUMENT, "error must be in (0, 1) (relative L2 error of the transport), got " +
-                                          std::to_string(budget.value));
+  checkHaarBudget(budget, level);
 
   // Pass 1: histograms of the magnitudes (counts and energy per bin).
   const size_t threads = std::max<size_t>(1, std::thread::hardware_concurrency());
@@ -89,24 +123,9 @@ HaarTransport compressHaar(const float* dense, uint32_t vertices, uint32_t level
       count[b] += counts[k][b];
       binEnergy[b] += energy[k][b];
     }
-  // The lowest bin kept. Zero coefficients (bin 0) are never kept. Keep: the bins above it are kept
-  // whole and `boundary` more of its own, the first in row order (ties, e.g. the identical rows of
-  // unoccluded vertices, then cannot overshoot the budget). Error: whole bins.
-  uint32_t lowest = kBins;
-  uint64_t boundary = std::numeric_limits<uint64_t>::max();
-  if (budget.kind == HaarBudget::Kind::Keep) {
-    const uint64_t want = uint64_t(std::llround(budget.value * double(rows)));
-    uint64_t taken = 0;
-    while (lowest > 1 && taken < want) taken += count[--lowest];
-    if (taken > want) boundary = count[lowest] - (taken - want);
-  } else {
-    double total = 0;
-    for (double e : binEnergy) total += e;
-    const double allowed = budget.value * budget.value * total;
-    double dropped = 0;
-    lowest = 1;
-    while (lowest < kBins && dropped + binEnergy[lowest] <= allowed) dropped += binEnergy[lowest++];
-  }
+  const HaarThreshold threshold = haarThreshold(count, binEnergy, rows, budget);
+  const uint32_t lowest = threshold.lowest;
+  const uint64_t boundary = threshold.boundary;
 
   // Pass 2: per row, how many lie above the boundary bin and in it; then who keeps what.
   std::vector<uint32_t> above(rows, 0), inBoundary(rows, 0);
@@ -142,18 +161,16 @@ HaarTransport compressHaar(const float* dense, uint32_t vertices, uint32_t level
       float largest = 0;
       for (uint32_t j = 0; j < cells; ++j) {
         const uint32_t b = binOf(coeff[j]);
+        largest = std::max(largest, std::fabs(coeff[j]));
         if (b > lowest || (b == lowest && fromBoundary > 0)) {
           if (b == lowest) --fromBoundary;
           mask[j >> 5] |= 1u << (j & 31);
-          largest = std::max(largest, std::fabs(coeff[j]));
         }
       }
-      t.scales[r] = largest / kQuantMax;
-      const float inverse = largest > 0 ? kQuantMax / largest : 0.0f;
+      t.scales[r] = haarRowScale(largest);
       int16_t* out = t.values.data() + t.offsets[r];
       for (uint32_t j = 0; j < cells; ++j)
-        if ((mask[j >> 5] >> (j & 31)) & 1u)
-          *out++ = int16_t(std::lrint(std::max(-kQuantMax, std::min(kQuantMax, coeff[j] * inverse))));
+        if ((mask[j >> 5] >> (j & 31)) & 1u) *out++ = haarQuantise(coeff[j], largest);
     }
   });
   return t;

@@ -34,6 +34,26 @@ struct HaarBudget {
   double value = 0;
 };
 
+// Quantisation: a row's values are int16 steps of scale = (the row's largest |coefficient|) / 32767.
+constexpr float kHaarQuantMax = 32767.0f;
+float haarRowScale(float largest);
+int16_t haarQuantise(float coefficient, float largest);
+// Selection bins magnitudes by their float bits' top 16 (sign dropped): 2^7 bins per octave,
+// monotone in |c|; bin 0 holds zero (never kept).
+constexpr uint32_t kHaarBins = 1u << 15;
+uint32_t haarMagnitudeBin(float coefficient);
+
+// The selection of a budget from the magnitude histogram (counts and energy per bin over every
+// coefficient of rows rows): coefficients in bins above `lowest` are kept, and in bin `lowest` the
+// first `boundary` in row order (each row in index order).
+struct HaarThreshold {
+  uint32_t lowest;
+  uint64_t boundary;
+};
+void checkHaarBudget(const HaarBudget& budget, uint32_t level);  // INVALID_ARGUMENT naming the problem
+HaarThreshold haarThreshold(const std::vector<uint64_t>& count, const std::vector<double>& binEnergy, uint64_t rows,
+                            const HaarBudget& budget);
+
 // Compresses a dense transport (channels * vertices * cells floats, [channel][vertex][cell]).
 // Throws INVALID_ARGUMENT naming a bad budget.
 HaarTransport compressHaar(const float* dense, uint32_t vertices, uint32_t level, uint32_t channels,
