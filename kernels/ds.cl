@@ -6,16 +6,17 @@
 // One work-item per 16 cells of one vertex, in explicit float16 (PoCL vectorises it; it ran a
 // per-cell version as scalar code). Dimension 0 runs over groups of 16 cells. vectorIrradiance
 // is planar: x, y, z planes of cellsPadded (a multiple of 16) floats each. Transport layout:
-// [channel][vertex][cell]. F = max(0, N . W_j) is exact for cells wholly above the horizon and 0
+// [channel][vertex][cell], or a chunk of it: cells [cellStart, cellStart + rowCells) into rows of
+// rowCells (cellStart a multiple of 16; the whole transport: 0 and cells). F = max(0, N . W_j) is exact for cells wholly above the horizon and 0
 // for cells wholly below (there N . W_j < 0); cells straddling it are rewritten by
 // pprt_ds_horizon, enqueued after. A vertex with a zero normal (unreferenced) gets a zero row.
 __kernel void pprt_ds(__global float* transport, uint cells, uint vertices, uint channels,
                       __global const float* normals, __global const float* albedo,
                       __global const float* vectorIrradiance, uint cellsPadded, __global const uint* occluded,
-                      uint wordsPerRow) {
-  uint group = get_global_id(0), v = get_global_id(1);
+                      uint wordsPerRow, uint cellStart, uint rowCells) {
+  uint group = get_global_id(0) + cellStart / 16, v = get_global_id(1);
   uint j0 = 16 * group;
-  if (j0 >= cells || v >= vertices) return;
+  if (j0 >= cells || j0 >= cellStart + rowCells || v >= vertices) return;
   float nx = normals[3 * v], ny = normals[3 * v + 1], nz = normals[3 * v + 2];
   float16 wx = vload16(group, vectorIrradiance);
   float16 wy = vload16(group, vectorIrradiance + cellsPadded);
@@ -25,9 +26,9 @@ __kernel void pprt_ds(__global float* transport, uint cells, uint vertices, uint
   uint word = occluded[(ulong)v * wordsPerRow + (j0 >> 5)] >> (j0 & 31);
   uint16 bits = ((uint16)(word) >> (uint16)(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15)) & (uint16)(1u);
   float16 value = select(fmax(f, (float16)(0.0f)) * (float)M_1_PI, (float16)(0.0f), bits != (uint16)(0u));
-  uint n = min(16u, cells - j0);
+  uint n = min(16u, min(cells, cellStart + rowCells) - j0);
   for (uint ch = 0; ch < channels; ++ch) {
-    __global float* row = transport + ((ulong)ch * vertices + v) * cells + j0;
+    __global float* row = transport + ((ulong)ch * vertices + v) * rowCells + (j0 - cellStart);
     float16 out = albedo[3 * v + ch] * value;
     if (n == 16) {
       vstore16(out, 0, row);
@@ -64,7 +65,8 @@ static inline float16 pprt_edge_term16(float16 ax, float16 ay, float16 az, float
 __kernel void pprt_ds_horizon(__global float* transport, uint cells, uint vertices, uint channels,
                               __global const float* normals, __global const float* albedo,
                               __global const float* corners, __global const uint* occluded, uint wordsPerRow,
-                              uint entries, __global const uint* straddleVertex, __global const uint* straddleCells) {
+                              uint entries, __global const uint* straddleVertex, __global const uint* straddleCells,
+                              uint cellStart, uint rowCells) {
   uint e0 = 16 * get_global_id(0);
   if (e0 >= entries) return;
   {
@@ -131,6 +133,6 @@ __kernel void pprt_ds_horizon(__global float* transport, uint cells, uint vertic
     vstore16(value, 0, out);
     for (uint ch = 0; ch < channels; ++ch)
       for (uint k = 0; k < n; ++k)
-        transport[((ulong)ch * vertices + vert[k]) * cells + cell[k]] = albedo[3 * vert[k] + ch] * out[k];
+        transport[((ulong)ch * vertices + vert[k]) * rowCells + (cell[k] - cellStart)] = albedo[3 * vert[k] + ch] * out[k];
   }
 }

@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "compact/haar.h"
+#include "compact/haar_chunks.h"
 #include "compact/haar_transport.h"
 
 using namespace pprt;
@@ -186,4 +187,51 @@ TEST_CASE("the host relight of a compact transport is its dot product in the Haa
       const double bound = 0.5 * t.scales[v] * std::sqrt(double(cells)) * std::sqrt(norm) + 1e-5;
       REQUIRE(std::fabs(rgb[3 * v + c] - expect) <= bound);
     }
+}
+
+TEST_CASE("compressing 64 cells at a time gives compressHaar's transport bit for bit", "[compact]") {
+  for (int level : {3, 4}) {
+    const uint32_t cells = 6u << (2 * level), vertices = 150, channels = 3;
+    std::vector<float> dense;
+    for (uint32_t r = 0; r < vertices * channels; ++r) {
+      std::vector<float> row = randomRow(level, 900 + r);
+      // Repeated rows make ties at the threshold, where row order decides.
+      if (r % 5 == 1) row = randomRow(level, 900 + r - 1);
+      for (uint32_t j = 0; j < cells; ++j) row[j] = row[j] * 0.2f + std::cos(0.01f * float(j * (r % 4 + 1)));
+      dense.insert(dense.end(), row.begin(), row.end());
+    }
+    const size_t rows = size_t(vertices) * channels;
+    for (HaarBudget budget : {HaarBudget{HaarBudget::Kind::Keep, 17.0}, HaarBudget{HaarBudget::Kind::Keep, 200.0},
+                              HaarBudget{HaarBudget::Kind::Error, 0.05}}) {
+      INFO("level " << level << " budget " << budget.value);
+      const HaarTransport whole = compressHaar(dense.data(), vertices, level, channels, budget);
+      HaarChunkCompressor chunked(vertices, level, channels, budget);
+      std::vector<uint32_t> order(chunked.chunks());
+      std::iota(order.begin(), order.end(), 0u);
+      std::mt19937 rng(level);
+      std::vector<float> chunk(rows * 64);
+      auto give = [&](bool collect) {
+        std::shuffle(order.begin(), order.end(), rng);  // the bake's order is not the cells' order
+        for (uint32_t c : order) {
+          for (size_t r = 0; r < rows; ++r)
+            std::copy(dense.begin() + std::ptrdiff_t(r * cells + c * 64), dense.begin() + std::ptrdiff_t(r * cells + c * 64 + 64),
+                      chunk.begin() + std::ptrdiff_t(r * 64));
+          if (collect) chunked.collect(c * 64, chunk.data());
+          else chunked.observe(c * 64, chunk.data());
+        }
+      };
+      give(false);
+      give(true);
+      const HaarTransport t = chunked.finish();
+      CHECK(haarTransportProblem(t).empty());
+      CHECK(t.masks == whole.masks);
+      CHECK(t.offsets == whole.offsets);
+      CHECK(t.scales == whole.scales);
+      CHECK(t.values == whole.values);
+    }
+  }
+  HaarChunkCompressor early(10, 3, 1, {HaarBudget::Kind::Keep, 4});
+  std::vector<float> zeros(10 * 64, 0.0f);
+  CHECK_THROWS_WITH(early.collect(0, zeros.data()), Catch::Contains("collect before every chunk was observed"));
+  CHECK_THROWS_WITH(HaarChunkCompressor(10, 2, 1, {HaarBudget::Kind::Keep, 4}), Catch::Contains("level 3 or more"));
 }

@@ -138,7 +138,8 @@ std::shared_ptr<Transport> shadeDirect(const std::shared_ptr<ClDevice>& dev, con
   ClBuffer bMask = inputBuffer(ctx, vis.occludedMask);
   cl_mem mask = bMask.get();
   cl_kernel kds = dev->kernel("pprt_ds");
-  setKernelArgs(kds, 0, t->buffer, cells, nv, channels, normals, albedo, vectorIrradiance, cellsPadded, mask, vis.wordsPerRow);
+  setKernelArgs(kds, 0, t->buffer, cells, nv, channels, normals, albedo, vectorIrradiance, cellsPadded, mask, vis.wordsPerRow,
+                uint32_t(0), cells);
   // One shape for every level: 64 vertices x one 16-cell group per work-group (PoCL compiles one
   // kernel per shape).
   size_t global[2] = {cellsPadded / 16, roundUp(nv, kDsGroup)};
@@ -166,7 +167,7 @@ std::shared_ptr<Transport> shadeDirect(const std::shared_ptr<ClDevice>& dev, con
   ClBuffer bStraddleCells = inputBuffer(ctx, entryCell);
   cl_mem straddleCells = bStraddleCells.get();
   setKernelArgs(kh, 0, t->buffer, cells, nv, channels, normals, albedo, corners, mask, vis.wordsPerRow, entries,
-          straddleVertex, straddleCells);
+          straddleVertex, straddleCells, uint32_t(0), cells);
   size_t gh = roundUp(std::max<uint32_t>((entries + 15) / 16, 1), kRowGroup), lh = kRowGroup;
   if (entries > 0) checkCL(clEnqueueNDRangeKernel(q, kh, 1, nullptr, &gh, &lh, 0, nullptr, nullptr), "pprt_ds_horizon");
   checkCL(clFinish(q), "clFinish (DS)");
