@@ -217,4 +217,63 @@ TEST_CASE("the C API compresses, relights and saves compact transports", "[compa
   CHECK(loaded.relight(light) == viaArray);
   // The reconstruction has the dense shape.
   CHECK(loaded.read().size() == dense.read().size());
+
+  // The bake option: compressed while baking, equal to compressing afterwards.
+  CHECK(pprtSetBakeFloat(b, "compress_keep", 0.5) == PPRT_ERROR_INVALID_ARGUMENT);
+  CHECK_THAT(errorMessage(dev), Catch::Contains("'compress_keep' must be 0 (off) or >= 1"));
+  REQUIRE(pprtSetBakeFloat(b, "compress_keep", 24) == PPRT_ERROR_NONE);
+  double keep = 0;
+  REQUIRE(pprtGetBakeFloat(b, "compress_keep", &keep) == PPRT_ERROR_NONE);
+  CHECK(keep == 24);
+  REQUIRE(pprtSetBakeInt(b, "level", 3) == PPRT_ERROR_NONE);
+  REQUIRE(pprtCommitBake(b) == PPRT_ERROR_NONE);
+  PPRTTransport baked = nullptr;
+  REQUIRE(pprtExecuteBake(b, &baked) == PPRT_ERROR_NONE);
+  pprt::TransportRef compactBake(baked, dev);
+  CHECK(compactBake.getInt("compact") == 1);
+  CHECK(compactBake.getInt("coefficients") == 24 * vertices);
+}
+
+TEST_CASE("a compressing bake gives the compressed dense bake bit for bit, every level compact", "[compact]") {
+  pprt_test::Mesh m = pprt_test::merge(pprt_test::translate(pprt_test::icosphere(2, 0.5), 0, 0.5, 0),
+                                       pprt_test::plane(2.0, 12));
+  for (bool rgb : {false, true}) {
+    SceneData s = pprt_test::toScene(m, 0.8f);
+    if (rgb)
+      for (size_t v = 0; v < s.vertexCount(); ++v) s.albedo[3 * v + 2] = 0.3f;
+    auto scene = std::make_shared<SceneData>(s);
+    for (int level : {3, 4}) {
+      for (double keep : {10.0, 100.0}) {
+        INFO((rgb ? "rgb" : "grey") << " level " << level << " keep " << keep);
+        BakeOptions o;
+        o.level = level;
+        o.bounces = 3;
+        auto dense = runBake(pprt_test::engineDevice(), scene, o, {}).transport;
+        o.compressKeep = keep;
+        BakeResult r = runBake(pprt_test::engineDevice(), scene, o, {});
+        REQUIRE(r.transport->compact());
+        auto expected = compressTransport(*dense, {HaarBudget::Kind::Keep, keep});
+        CHECK(r.transport->bounces == dense->bounces);
+        CHECK(r.transport->haar->masks == expected->haar->masks);
+        CHECK(r.transport->haar->scales == expected->haar->scales);
+        CHECK(r.transport->haar->values == expected->haar->values);
+        CHECK(r.levels.back().transportBytes == int64_t(expected->storedBytes()));
+        CHECK(r.levels.back().bouncesRun == int(dense->bounces));
+      }
+    }
+  }
+  // Progressive: every level is published compact (the coarse ones compressed whole).
+  BakeOptions o;
+  o.level = 3;
+  o.bounces = 2;
+  o.progressive = true;
+  o.compressKeep = 20;
+  std::vector<int> compactLevels;
+  BakeCallbacks cb;
+  cb.onLevel = [&](const std::shared_ptr<Transport>& t, const LevelReport& rep) {
+    if (t->compact()) compactLevels.push_back(rep.level);
+    return true;
+  };
+  runBake(pprt_test::engineDevice(), std::make_shared<SceneData>(pprt_test::toScene(m, 0.8f)), o, cb);
+  CHECK(compactLevels == std::vector<int>{0, 1, 2, 3});
 }

@@ -50,7 +50,7 @@ int onLevelUnchecked(LevelWriter* w, PPRTTransport transport, const PPRTLevelInf
   std::string path = levelPath(w->args->output, info->level);
   // The last level is written once the bake returns, as T.pprt with the whole report, and T.L{R}.pprt
   // becomes a second name of that file (runBake below).
-  if (w->args->compress.enabled()) t = w->args->compress.apply(t, true);
+  if (w->args->compress.error > 0) t = w->args->compress.apply(t, true);
   if (info->level != w->args->level) pprt::check(pprtSaveTransport(t.get(), path.c_str()), w->dev->get());
   else w->last = t;  // compressed once: runBake saves it
   if (!w->args->quiet)
@@ -103,6 +103,8 @@ int runBake(BakeArgs& a) {
   }
   pprt::check(pprtSetBakeFloat(bake.get(), "threshold", a.threshold), dev.get());
   pprt::check(pprtSetBakeFloat(bake.get(), "max_memory", a.maxMemoryGiB * 1073741824.0), dev.get());
+  // --compress-keep compresses in the bake (no dense transport whole); --compress-error afterwards.
+  if (a.compress.keep > 0) pprt::check(pprtSetBakeFloat(bake.get(), "compress_keep", a.compress.keep), dev.get());
   Progress progress;
   progress.quiet = a.quiet;
   progress.tty = isatty(2);
@@ -119,7 +121,7 @@ int runBake(BakeArgs& a) {
   pprt::TransportRef transport(out);
   const double bakeMs = msSince(bakeStart);
   progress.finish();
-  if (a.compress.enabled()) transport = writer.last ? writer.last : a.compress.apply(transport, true);
+  if (a.compress.error > 0) transport = writer.last ? writer.last : a.compress.apply(transport, true);
   const Clock::time_point saveStart = Clock::now();
   pprt::check(pprtSaveTransport(transport.get(), a.output.c_str()), dev.get());
   if (a.progressive) {

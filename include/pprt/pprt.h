@@ -186,7 +186,11 @@ PPRT_API PPRTError pprtReleaseBake(PPRTBake bake);
 PPRT_API PPRTError pprtSetBakeInt(PPRTBake bake, const char* name, int64_t value);
 PPRT_API PPRTError pprtGetBakeInt(PPRTBake bake, const char* name, int64_t* value);
 /* Float options: threshold (1e-3): stop when a bounce adds less than this fraction of the energy;
- *   max_memory (0 = 80% of physical memory): bytes the bake may use. */
+ *   max_memory (0 = 80% of physical memory): bytes the bake may use;
+ *   compress_keep (0 = off): publish compact transports (pprtCompressTransport's "keep" budget,
+ *     at most each level's cells). Levels >= 3 are compressed 64 cells at a time as IR finishes
+ *     them, so the dense transport never exists whole (DS and IR run twice: once for the threshold,
+ *     once for the values); the result equals compressing the dense bake, bit for bit. */
 PPRT_API PPRTError pprtSetBakeFloat(PPRTBake bake, const char* name, double value);
 PPRT_API PPRTError pprtGetBakeFloat(PPRTBake bake, const char* name, double* value);
 /* String options: checkpoint: prefix of per-level checkpoint files of a progressive bake (written

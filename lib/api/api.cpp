@@ -619,12 +619,15 @@ PPRTError pprtSetBakeFloat(PPRTBake bake, const char* name, double value) {
   PPRT_CHECK_NULL(bake, "bake");
   PPRT_CHECK_NULL(name, "name");
   std::string n = name;
-  if (n != "threshold" && n != "max_memory")
-    fail(PPRT_ERROR_INVALID_ARGUMENT, "unknown bake float option '" + n + "' (known: threshold, max_memory)");
+  if (n != "threshold" && n != "max_memory" && n != "compress_keep")
+    fail(PPRT_ERROR_INVALID_ARGUMENT, "unknown bake float option '" + n + "' (known: threshold, max_memory, compress_keep)");
   if (!std::isfinite(value) || value < 0)
     fail(PPRT_ERROR_INVALID_ARGUMENT, "bake option '" + n + "' must be finite and >= 0, got " + std::to_string(value));
+  if (n == "compress_keep" && value > 0 && value < 1)
+    fail(PPRT_ERROR_INVALID_ARGUMENT, "bake option 'compress_keep' must be 0 (off) or >= 1, got " + std::to_string(value));
   std::lock_guard<std::mutex> g(bake->lock);
   if (n == "threshold") bake->options.threshold = value;
+  else if (n == "compress_keep") bake->options.compressKeep = value;
   else bake->options.maxMemory = value;
   bake->committed = false;
   PPRT_CATCH
@@ -639,7 +642,8 @@ PPRTError pprtGetBakeFloat(PPRTBake bake, const char* name, double* value) {
   std::lock_guard<std::mutex> g(bake->lock);
   if (n == "threshold") *value = bake->options.threshold;
   else if (n == "max_memory") *value = bake->options.maxMemory;
-  else fail(PPRT_ERROR_INVALID_ARGUMENT, "unknown bake float option '" + n + "' (known: threshold, max_memory)");
+  else if (n == "compress_keep") *value = bake->options.compressKeep;
+  else fail(PPRT_ERROR_INVALID_ARGUMENT, "unknown bake float option '" + n + "' (known: threshold, max_memory, compress_keep)");
   PPRT_CATCH
 }
 

@@ -5,6 +5,7 @@
 #include <cstring>
 #include <sys/mman.h>
 
+#include "compact/haar_chunks.h"
 #include "core/sysinfo.h"
 #include "device/opencl.h"
 #include "sphere/cells.h"
@@ -107,80 +108,143 @@ std::shared_ptr<Transport> shadeVisibility(const std::shared_ptr<ClDevice>& dev,
   return t;
 }
 
+namespace {
+
+// DS's inputs on the device, uploaded once; enqueue() writes T0 of cells [start, start + width)
+// into rows of rowCells floats of a buffer (the whole transport: 0, cells, cells).
+class DirectPass {
+public:
+  DirectPass(ClDevice& dev, const SceneData& scene, const Visibility& vis, uint32_t channels)
+      : dev_(dev), vis_(vis), cl_(cellLevel(vis.level)), nv_(uint32_t(scene.vertexCount())), channels_(channels),
+        cells_(uint32_t(cl_.count)), cellsPadded_(uint32_t(roundUp(cells_, 16))),
+        normals_(inputBuffer(dev.context(), scene.normals)), albedo_(inputBuffer(dev.context(), scene.albedo)),
+        corners_(inputBuffer(dev.context(), cl_.cornersF)), planarW_(planarW()),
+        vector_(inputBuffer(dev.context(), planarW_)),
+        mask_(inputBuffer(dev.context(), vis.occludedMask)) {
+    // The straddling (vertex, cell) entries DS must clip, only the open ones: pprt_ds writes a
+    // blocked cell's zero already (bunny, level 3: 28% of the entries skipped).
+    for (uint32_t v = 0; v < nv_; ++v) {
+      const uint32_t* mask = vis.occludedMask.data() + size_t(v) * vis.wordsPerRow;
+      for (uint32_t e = vis.straddleStart[v]; e < vis.straddleStart[v + 1]; ++e) {
+        const uint32_t j = vis.straddleCells[e];
+        if ((mask[j >> 5] >> (j & 31)) & 1u) continue;
+        entryVertex_.push_back(v);
+        entryCell_.push_back(j);
+      }
+    }
+  }
+
+  // Caller holds the device lock. Entries of the range only (a chunk's are found by a scan).
+  void enqueue(cl_mem target, uint32_t start, uint32_t width, uint32_t rowCells) {
+    cl_command_queue q = dev_.queue();
+    cl_kernel kds = dev_.kernel("pprt_ds");
+    setKernelArgs(kds, 0, target, cells_, nv_, channels_, normals_.get(), albedo_.get(), vector_.get(), cellsPadded_,
+                  mask_.get(), vis_.wordsPerRow, start, rowCells);
+    // One shape for every level: 64 vertices x one 16-cell group per work-group (PoCL compiles one
+    // kernel per shape).
+    size_t global[2] = {roundUp(width, 16) / 16, roundUp(nv_, kDsGroup)};
+    size_t local[2] = {1, kDsGroup};
+    if (nv_ > 0) checkCL(clEnqueueNDRangeKernel(q, kds, 2, nullptr, global, local, 0, nullptr, nullptr), "pprt_ds");
+    // The in-order queue runs this after pprt_ds, so its exact values overwrite the dot products.
+    // Over the flat list of straddling entries, 16 per work-item.
+    const bool whole = start == 0 && width == cells_;
+    std::vector<uint32_t> chunkVertex, chunkCell;
+    if (!whole)
+      for (size_t e = 0; e < entryCell_.size(); ++e)
+        if (entryCell_[e] >= start && entryCell_[e] < start + width) {
+          chunkVertex.push_back(entryVertex_[e]);
+          chunkCell.push_back(entryCell_[e]);
+        }
+    const std::vector<uint32_t>& ev = whole ? entryVertex_ : chunkVertex;
+    const std::vector<uint32_t>& ec = whole ? entryCell_ : chunkCell;
+    const uint32_t entries = uint32_t(ec.size());
+    if (entries == 0) return;
+    cl_kernel kh = dev_.kernel("pprt_ds_horizon");
+    // Copied: a chunk's lists are gone when this returns, before the kernel may run.
+    const cl_mem_flags flags = CL_MEM_READ_ONLY | (whole ? CL_MEM_USE_HOST_PTR : CL_MEM_COPY_HOST_PTR);
+    ClBuffer bv(dev_.context(), flags, ev.size() * 4, ev.data()), bc(dev_.context(), flags, ec.size() * 4, ec.data());
+    setKernelArgs(kh, 0, target, cells_, nv_, channels_, normals_.get(), albedo_.get(), corners_.get(), mask_.get(),
+                  vis_.wordsPerRow, entries, bv.get(), bc.get(), start, rowCells);
+    size_t gh = roundUp(std::max<uint32_t>((entries + 15) / 16, 1), kRowGroup), lh = kRowGroup;
+    checkCL(clEnqueueNDRangeKernel(q, kh, 1, nullptr, &gh, &lh, 0, nullptr, nullptr), "pprt_ds_horizon");
+    // The entry buffers are released on return; OpenCL keeps them until the kernel ran (the whole
+    // level's lists are the caller's, alive until its clFinish).
+  }
+
+private:
+  std::vector<float> planarW() const {
+    // W_j planar (x, y, z planes padded to 16 cells) for pprt_ds's 16-wide loads.
+    std::vector<float> w(size_t(3) * cellsPadded_, 0.0f);
+    for (uint32_t j = 0; j < cells_; ++j)
+      for (uint32_t k = 0; k < 3; ++k) w[size_t(k) * cellsPadded_ + j] = cl_.vectorIrradianceF[3 * size_t(j) + k];
+    return w;
+  }
+
+  ClDevice& dev_;
+  const Visibility& vis_;
+  const CellLevel& cl_;
+  uint32_t nv_, channels_, cells_, cellsPadded_;
+  ClBuffer normals_, albedo_, corners_;
+  std::vector<float> planarW_;  // the device reads it in place (inputBuffer)
+  ClBuffer vector_, mask_;
+  std::vector<uint32_t> entryVertex_, entryCell_;
+};
+
+}  // namespace
+
 std::shared_ptr<Transport> shadeDirect(const std::shared_ptr<ClDevice>& dev, const SceneData& scene, const Visibility& vis,
                                        uint32_t channels, LevelReport& rep) {
-  const CellLevel& cl = cellLevel(vis.level);
   const uint32_t nv = uint32_t(scene.vertexCount());
-  const uint32_t cells = uint32_t(cl.count);
   auto t = std::make_shared<Transport>(dev, nv, uint32_t(vis.level), channels);
   t->positions = scene.positions;
   t->normals = scene.normals;
   t->triangles = scene.triangles;
-
   std::lock_guard<std::mutex> g(dev->lock());
-  cl_command_queue q = dev->queue();
-  cl_context ctx = dev->context();
-
   Timer ds;
-  ClBuffer bNormals = inputBuffer(ctx, scene.normals);
-  cl_mem normals = bNormals.get();
-  ClBuffer bAlbedo = inputBuffer(ctx, scene.albedo);
-  cl_mem albedo = bAlbedo.get();
-  ClBuffer bCorners = inputBuffer(ctx, cl.cornersF);
-  cl_mem corners = bCorners.get();
-  // W_j planar (x, y, z planes padded to 16 cells) for pprt_ds's 16-wide loads.
-  const uint32_t cellsPadded = uint32_t(roundUp(cells, 16));
-  std::vector<float> planarW(size_t(3) * cellsPadded, 0.0f);
-  for (uint32_t j = 0; j < cells; ++j)
-    for (uint32_t k = 0; k < 3; ++k) planarW[size_t(k) * cellsPadded + j] = cl.vectorIrradianceF[3 * size_t(j) + k];
-  ClBuffer bVector = inputBuffer(ctx, planarW);
-  cl_mem vectorIrradiance = bVector.get();
-  ClBuffer bMask = inputBuffer(ctx, vis.occludedMask);
-  cl_mem mask = bMask.get();
-  cl_kernel kds = dev->kernel("pprt_ds");
-  setKernelArgs(kds, 0, t->buffer, cells, nv, channels, normals, albedo, vectorIrradiance, cellsPadded, mask, vis.wordsPerRow,
-                uint32_t(0), cells);
-  // One shape for every level: 64 vertices x one 16-cell group per work-group (PoCL compiles one
-  // kernel per shape).
-  size_t global[2] = {cellsPadded / 16, roundUp(nv, kDsGroup)};
-  size_t local[2] = {1, kDsGroup};
-  if (nv > 0) checkCL(clEnqueueNDRangeKernel(q, kds, 2, nullptr, global, local, 0, nullptr, nullptr), "pprt_ds");
-  // The in-order queue runs this after pprt_ds, so its exact values overwrite the dot products.
-  // Over the flat list of straddling (vertex, cell) entries, 16 per work-item; only the open ones:
-  // pprt_ds wrote a blocked cell's zero already (bunny, level 3: 28% of the entries skipped).
-  cl_kernel kh = dev->kernel("pprt_ds_horizon");
-  std::vector<uint32_t> entryVertex, entryCell;
-  entryVertex.reserve(vis.straddleCells.size());
-  entryCell.reserve(vis.straddleCells.size());
-  for (uint32_t v = 0; v < nv; ++v) {
-    const uint32_t* mask = vis.occludedMask.data() + size_t(v) * vis.wordsPerRow;
-    for (uint32_t e = vis.straddleStart[v]; e < vis.straddleStart[v + 1]; ++e) {
-      const uint32_t j = vis.straddleCells[e];
-      if ((mask[j >> 5] >> (j & 31)) & 1u) continue;
-      entryVertex.push_back(v);
-      entryCell.push_back(j);
-    }
-  }
-  const uint32_t entries = uint32_t(entryCell.size());
-  ClBuffer bEntryVertex = inputBuffer(ctx, entryVertex);
-  cl_mem straddleVertex = bEntryVertex.get();
-  ClBuffer bStraddleCells = inputBuffer(ctx, entryCell);
-  cl_mem straddleCells = bStraddleCells.get();
-  setKernelArgs(kh, 0, t->buffer, cells, nv, channels, normals, albedo, corners, mask, vis.wordsPerRow, entries,
-          straddleVertex, straddleCells, uint32_t(0), cells);
-  size_t gh = roundUp(std::max<uint32_t>((entries + 15) / 16, 1), kRowGroup), lh = kRowGroup;
-  if (entries > 0) checkCL(clEnqueueNDRangeKernel(q, kh, 1, nullptr, &gh, &lh, 0, nullptr, nullptr), "pprt_ds_horizon");
-  checkCL(clFinish(q), "clFinish (DS)");
+  DirectPass direct(*dev, scene, vis, channels);
+  direct.enqueue(t->buffer, 0, t->cells, t->cells);
+  checkCL(clFinish(dev->queue()), "clFinish (DS)");
   rep.dsMs = ds.ms();
   return t;
 }
 
+namespace {
+
+// Where IR finds a chunk's T0 and adds its bounces: T(ch, v, start + k) at
+// buffer[(ch * vertices + v) * cells + offset + k]. The dense transport in place, or a buffer of
+// one chunk that before() filled (the compact bake).
+struct IrTarget {
+  cl_mem buffer;
+  uint32_t cells, offset;
+};
+struct ChunkHooks {
+  // Called with the device lock held, before and after each chunk's IR (also when IR is skipped).
+  std::function<IrTarget(uint32_t start, uint32_t width)> before;
+  std::function<void(uint32_t start, uint32_t width)> after;
+};
+
+void runInterreflections(const std::shared_ptr<ClDevice>& dev, const SceneData& scene, SparseRows& visA, int level,
+                         const BakeOptions& o, uint32_t channels, uint32_t cells, bool columnsRenamed,
+                         LevelReport& rep, const BakeCallbacks& cb, IrBuffers* reuse, const ChunkHooks& hooks);
+
+}  // namespace
+
 void addInterreflections(const std::shared_ptr<ClDevice>& dev, const SceneData& scene, SparseRows& visA, int level,
                          const BakeOptions& o, uint32_t channels, Transport& transport, LevelReport& rep,
                          const BakeCallbacks& cb, IrBuffers* reuse) {
-  const uint32_t nv = uint32_t(scene.vertexCount());
-  const uint32_t cells = transport.cells;
   Transport* t = &transport;
+  ChunkHooks inPlace;
+  inPlace.before = [t](uint32_t start, uint32_t) { return IrTarget{t->buffer, t->cells, start}; };
+  inPlace.after = [](uint32_t, uint32_t) {};
+  runInterreflections(dev, scene, visA, level, o, channels, transport.cells, false, rep, cb, reuse, inPlace);
+}
+
+namespace {
+
+void runInterreflections(const std::shared_ptr<ClDevice>& dev, const SceneData& scene, SparseRows& visA, int level,
+                         const BakeOptions& o, uint32_t channels, uint32_t cells, bool columnsRenamed,
+                         LevelReport& rep, const BakeCallbacks& cb, IrBuffers* reuse, const ChunkHooks& hooks) {
+  const uint32_t nv = uint32_t(scene.vertexCount());
   std::lock_guard<std::mutex> g(dev->lock());
   cl_command_queue q = dev->queue();
   cl_context ctx = dev->context();
@@ -209,7 +273,16 @@ void addInterreflections(const std::shared_ptr<ClDevice>& dev, const SceneData& 
   rep.nnzBeforeMerge = A.nnzBeforeMerge;
   rep.bounceEnergy.clear();
   bool runIr = o.bounces > 0 && (A.nnz() > 0 || !o.skipUnoccluded);
+  // Chunks of 64 cells; a level of at most 16 cells (level 0) takes the 16-wide kernels, which give
+  // the same bits with a quarter of the work (kernels/ir.cl).
+  const uint32_t chunkWidth = cells <= 16 ? 16u : uint32_t(kIrWidth);
+  const uint32_t nchunks = (cells + chunkWidth - 1) / chunkWidth;
   if (!runIr || A.rows() == 0 || (o.skipUnoccluded && A.nnz() == 0)) {
+    for (uint32_t c = 0; c < nchunks; ++c) {
+      const uint32_t start = c * chunkWidth, width = std::min<uint32_t>(chunkWidth, cells - start);
+      hooks.before(start, width);
+      hooks.after(start, width);
+    }
     rep.irSkipped = true;
     rep.bouncesRun = 0;
     rep.irMs = ir.ms();
@@ -225,7 +298,8 @@ void addInterreflections(const std::shared_ptr<ClDevice>& dev, const SceneData& 
     for (uint32_t v = 0; v < nv; ++v) order[v] = v;
   }
   for (uint32_t i = 0; i < nv; ++i) slotOf[order[i]] = i;
-  for (uint32_t& c : A.cols) c = slotOf[c];
+  if (!columnsRenamed)
+    for (uint32_t& c : A.cols) c = slotOf[c];
   for (size_t r = 0; r < A.rows(); ++r) rowSlot[r] = slotOf[A.rowVertex[r]];
   ClBuffer bRowSlot = inputBuffer(ctx, rowSlot);
   cl_mem rowSlotMem = bRowSlot.get();
@@ -240,9 +314,6 @@ void addInterreflections(const std::shared_ptr<ClDevice>& dev, const SceneData& 
   ClBuffer bRowVertex = inputBuffer(ctx, A.rowVertex);
   cl_mem rowVertex = bRowVertex.get();
   const uint32_t rows = uint32_t(A.rows());
-  // Chunks of 64 cells; a level of at most 16 cells (level 0) takes the 16-wide kernels, which give
-  // the same bits with a quarter of the work (kernels/ir.cl).
-  const uint32_t chunkWidth = cells <= 16 ? 16u : uint32_t(kIrWidth);
   const size_t chunkBytes = size_t(channels) * nv * chunkWidth * sizeof(float);
   // The two bounce buffers must start zero outside A's rows (never written there): the caller's,
   // kept from an earlier level, or this call's own.
@@ -278,12 +349,13 @@ void addInterreflections(const std::shared_ptr<ClDevice>& dev, const SceneData& 
     cb.live->bounce = 0;
     cb.live->bounceCap = o.bounces;
   }
-  const uint32_t nchunks = (cells + chunkWidth - 1) / chunkWidth;
   for (uint32_t c = 0; c < nchunks; ++c) {
     const uint32_t start = c * chunkWidth, width = std::min<uint32_t>(chunkWidth, cells - start);
+    const IrTarget target = hooks.before(start, width);
     // The chunk of T0 (every vertex, every channel) into P0 in slot order; columns past width are
     // zero (a partial last chunk would otherwise see the previous chunk's columns in its sums).
-    setKernelArgs(kgather, 0, t->buffer, cells, start, width, orderMem, nv, sumRows, p0.get(), rowSums.get());
+    setKernelArgs(kgather, 0, target.buffer, target.cells, target.offset, width, orderMem, nv, sumRows, p0.get(),
+                  rowSums.get());
     size_t gg = roundUp(sumRows, kRowGroup), lg = kRowGroup;
     checkCL(clEnqueueNDRangeKernel(q, kgather, 1, nullptr, &gg, &lg, 0, nullptr, nullptr), "pprt_gather_chunk");
     checkCL(clEnqueueReadBuffer(q, rowSums.get(), CL_TRUE, 0, sumRows * sizeof(float), hostEnergy.data(), 0, nullptr,
@@ -297,8 +369,8 @@ void addInterreflections(const std::shared_ptr<ClDevice>& dev, const SceneData& 
       // One launch per channel (see pprt_ir_channel): the stop below still sums all channels.
       size_t gi = roundUp(rows, kRowGroup), li = kRowGroup;
       for (uint32_t ch = 0; ch < channels; ++ch) {
-        setKernelArgs(kir, 0, rowPtr, cols, vals, rowVertex, rows, nv, ch, albedo, prev, cur, t->buffer, cells, start, width,
-                energy.get(), rowSlotMem);
+        setKernelArgs(kir, 0, rowPtr, cols, vals, rowVertex, rows, nv, ch, albedo, prev, cur, target.buffer, target.cells,
+                      target.offset, width, energy.get(), rowSlotMem);
         checkCL(clEnqueueNDRangeKernel(q, kir, 1, nullptr, &gi, &li, 0, nullptr, nullptr), "pprt_ir_channel");
       }
       checkCL(clEnqueueReadBuffer(q, energy.get(), CL_TRUE, 0, size_t(channels) * rows * sizeof(float),
@@ -316,6 +388,7 @@ void addInterreflections(const std::shared_ptr<ClDevice>& dev, const SceneData& 
       prev = cur;
       cur = next;
     }
+    hooks.after(start, width);
     if (cb.onProgress && !cb.onProgress(level, "ir", double(c + 1), double(nchunks)))
       fail(PPRT_ERROR_CANCELLED, "bake cancelled during IR");
   }
@@ -324,6 +397,69 @@ void addInterreflections(const std::shared_ptr<ClDevice>& dev, const SceneData& 
   rep.bounceChunks.resize(size_t(rep.bouncesRun) + 1);
   rep.irChunks = int(nchunks);
   rep.irMs = ir.ms();
+}
+
+}  // namespace
+
+std::shared_ptr<Transport> shadeCompact(const std::shared_ptr<ClDevice>& dev, const SceneData& scene, Visibility& vis,
+                                        const BakeOptions& o, uint32_t channels, LevelReport& rep,
+                                        const BakeCallbacks& cb, IrBuffers* reuse) {
+  const uint32_t nv = uint32_t(scene.vertexCount()), cells = uint32_t(cellCount(vis.level));
+  HaarBudget budget{HaarBudget::Kind::Keep, std::min<double>(o.compressKeep, cells)};
+  HaarChunkCompressor compressor(nv, uint32_t(vis.level), channels, budget);
+  const uint32_t width = HaarChunkCompressor::kChunkCells;
+  static_assert(HaarChunkCompressor::kChunkCells == uint32_t(kIrWidth), "IR chunks are the compressor's");
+  // One chunk of T (every row) on the device: DS writes it, IR adds to it, the compressor reads it.
+  ClBuffer chunk(dev->context(), CL_MEM_READ_WRITE, size_t(channels) * nv * width * sizeof(float));
+  std::unique_ptr<DirectPass> direct;
+  {
+    std::lock_guard<std::mutex> g(dev->lock());
+    direct.reset(new DirectPass(*dev, scene, vis, channels));
+  }
+  double dsMs = 0;
+  // Two passes over the chunks (the compressor's threshold needs every magnitude before it keeps
+  // any): DS and IR run twice; the second pass's report is the first's, so it is discarded.
+  for (int pass = 0; pass < 2; ++pass) {
+    ChunkHooks hooks;
+    hooks.before = [&](uint32_t start, uint32_t w) {
+      Timer ds;
+      direct->enqueue(chunk.get(), start, w, width);
+      checkCL(clFinish(dev->queue()), "clFinish (DS)");
+      dsMs += ds.ms();
+      return IrTarget{chunk.get(), width, 0};
+    };
+    hooks.after = [&](uint32_t start, uint32_t) {
+      cl_int status = CL_SUCCESS;
+      const size_t bytes = size_t(channels) * nv * width * sizeof(float);
+      void* p = clEnqueueMapBuffer(dev->queue(), chunk.get(), CL_TRUE, CL_MAP_READ, 0, bytes, 0, nullptr, nullptr, &status);
+      checkCL(status, "clEnqueueMapBuffer (chunk)");
+      try {
+        if (pass == 0) compressor.observe(start, static_cast<const float*>(p));
+        else compressor.collect(start, static_cast<const float*>(p));
+      } catch (...) {
+        clEnqueueUnmapMemObject(dev->queue(), chunk.get(), p, 0, nullptr, nullptr);
+        clFinish(dev->queue());
+        throw;
+      }
+      checkCL(clEnqueueUnmapMemObject(dev->queue(), chunk.get(), p, 0, nullptr, nullptr), "clEnqueueUnmapMemObject");
+      checkCL(clFinish(dev->queue()), "clFinish");
+    };
+    LevelReport scratch = rep;
+    BakeCallbacks passCb = cb;
+    if (cb.onProgress)
+      passCb.onProgress = [&cb, pass](int level, const char* stage, double done, double total) {
+        return cb.onProgress(level, stage, done + pass * total, 2 * total);
+      };
+    runInterreflections(dev, scene, vis.A, vis.level, o, channels, cells, pass > 0, pass == 0 ? rep : scratch, passCb,
+                        reuse, hooks);
+  }
+  rep.dsMs = dsMs;
+  std::shared_ptr<const HaarTransport> haar = std::make_shared<HaarTransport>(compressor.finish());
+  auto t = std::make_shared<Transport>(dev, haar);
+  t->positions = scene.positions;
+  t->normals = scene.normals;
+  t->triangles = scene.triangles;
+  return t;
 }
 
 } // namespace pprt

@@ -38,6 +38,10 @@ struct BakeOptions {
   bool reuseRays = true;
   int threads = 0;
   double maxMemory = 0;  // bytes; 0 = 80% of physical memory
+  // Mean Haar coefficients kept per vertex and channel (0: a dense transport). Levels >= 3 are
+  // compressed chunk by chunk as IR finishes them, so their dense T never exists whole; coarser ones
+  // are compressed after shading.
+  double compressKeep = 0;
   std::string checkpoint;  // progressive: prefix of per-level checkpoints (empty: none)
   bool resume = false;     // progressive: start after the last valid checkpoint
 };
@@ -81,6 +85,14 @@ std::shared_ptr<IrBuffers> newIrBuffers();
 void addInterreflections(const std::shared_ptr<ClDevice>& device, const SceneData& scene, struct SparseRows& A,
                          int level, const BakeOptions& options, uint32_t channels, Transport& transport,
                          LevelReport& report, const BakeCallbacks& callbacks, IrBuffers* reuse = nullptr);
+
+// DS and IR of one level, chunk by chunk, into a compact transport (options.compressKeep; level >= 3):
+// DS of a chunk into a chunk buffer, IR on it, the compressor reads it; twice (histogram, then
+// values). Bit for bit compressTransport of shadeDirect + addInterreflections. A's columns are
+// renamed in place, as addInterreflections does.
+std::shared_ptr<Transport> shadeCompact(const std::shared_ptr<ClDevice>& device, const SceneData& scene,
+                                        struct Visibility& vis, const BakeOptions& options, uint32_t channels,
+                                        LevelReport& report, const BakeCallbacks& callbacks, IrBuffers* reuse = nullptr);
 
 BakeResult runBake(const std::shared_ptr<ClDevice>& device, const std::shared_ptr<const SceneData>& scene,
                    const BakeOptions& options, const BakeCallbacks& callbacks);

@@ -68,6 +68,15 @@ int64_t estimateBakeBytes(const SceneData& scene, const BakeOptions& o, double o
     L.rows = pairs > 0 ? referenced : 0;
     L.A = L.rows * (8 * perRow + 8);
     L.C = 3 * channels * nv * kIrWidth * 4 + 4 * channels * (L.rows + 2 * nv);
+    if (o.compressKeep > 0 && r >= 3) {
+      // Compact (shadeCompact): the kept values twice while they are assembled, masks (kept,
+      // boundary, final), a scale and 63 details per row, a float per row and chunk, the chunk
+      // buffer; the mask and straddle lists stay until the level is shaded.
+      const double rows = channels * nv, keep = std::min<double>(o.compressKeep, double(cells));
+      L.T = 2 * 2 * keep * rows + 3 * rows * double(cells) / 8 + rows * (4 + 63 * 4 + double(cells) / 16) +
+            channels * nv * kIrWidth * 4;
+      L.C += L.M + L.S;
+    }
     L.tables = 408 * double(cells);  // the cached cellLevel tables (with the edge table)
     return L;
   };

@@ -80,13 +80,26 @@ public:
     LevelReport rep = levelReportOf(*vis, channels_, o_.adaptive ? o_.threshold : 0.0);
     // The previous level's transport was published (the caller retained it if it wanted it).
     result_.transport.reset();
-    std::shared_ptr<Transport> t = shadeDirect(dev_, scene_, *vis, channels_, rep);
-    // Only DS reads the occlusion mask and the straddle lists (a next level reuses I's entries).
-    std::vector<uint32_t>().swap(vis->occludedMask);
-    std::vector<uint32_t>().swap(vis->straddleCells);
-    std::vector<uint32_t>().swap(vis->straddleStart);
-    if (level == o_.level) releaseFreedMemory();
-    addInterreflections(dev_, scene_, vis->A, level, o_, channels_, *t, rep, cb_, irBuffers_.get());
+    std::shared_ptr<Transport> t;
+    if (o_.compressKeep > 0 && level >= 3) {
+      // DS runs per chunk inside IR: the mask and straddle lists stay until the level is shaded.
+      t = shadeCompact(dev_, scene_, *vis, o_, channels_, rep, cb_, irBuffers_.get());
+      std::vector<uint32_t>().swap(vis->occludedMask);
+      std::vector<uint32_t>().swap(vis->straddleCells);
+      std::vector<uint32_t>().swap(vis->straddleStart);
+    } else {
+      t = shadeDirect(dev_, scene_, *vis, channels_, rep);
+      // Only DS reads the occlusion mask and the straddle lists (a next level reuses I's entries).
+      std::vector<uint32_t>().swap(vis->occludedMask);
+      std::vector<uint32_t>().swap(vis->straddleCells);
+      std::vector<uint32_t>().swap(vis->straddleStart);
+      if (level == o_.level) releaseFreedMemory();
+      addInterreflections(dev_, scene_, vis->A, level, o_, channels_, *t, rep, cb_, irBuffers_.get());
+      if (o_.compressKeep > 0) {  // a coarse level: small, compressed whole
+        auto dense = t;
+        t = compressTransport(*dense, {HaarBudget::Kind::Keep, std::min<double>(o_.compressKeep, dense->cells)});
+      }
+    }
     // A is this level's alone (the next level reuses I's entries, not A).
     vis->A = SparseRows();
     // The last level, where the peak comes, allocates its own (as a one-shot bake does).
@@ -96,7 +109,7 @@ public:
     // level, so keeping them does not raise it).
     if (level == o_.level) releaseFreedMemory();
     t->bounces = uint32_t(rep.bouncesRun);
-    rep.transportBytes = int64_t(t->bytes());
+    rep.transportBytes = int64_t(t->storedBytes());
     rep.peakRssBytes = peakRssBytes();
     rep.publishedMs = total_.ms();
     result_.levels.push_back(rep);

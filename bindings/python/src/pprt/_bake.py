@@ -40,7 +40,7 @@ _INT_OPTIONS = {
     "overlap",
     "threads",
 }
-_FLOAT_OPTIONS = {"threshold", "max_memory"}
+_FLOAT_OPTIONS = {"threshold", "max_memory", "compress_keep"}
 _STRING_OPTIONS = {"back_faces"}
 
 
@@ -224,7 +224,8 @@ def bake(
             fifth argument also gets the live counters, a :class:`BakeProgress` (rays traced,
             bounce, bounce cap).
         **options: the library's other bake options: ``overlap``, ``threads`` (ints),
-            ``max_memory`` (bytes) and ``back_faces``: which side of a hit surface reflects,
+            ``max_memory`` (bytes), ``compress_keep`` (publish compact transports keeping this many
+            Haar coefficients per vertex and channel, compressed as IR makes them) and ``back_faces``: which side of a hit surface reflects,
             ``"shading"`` (default: the shading normal's, as Mitsuba and pbrt) or ``"winding"`` (the
             triangle's winding: energy-conserving on closed, consistently wound meshes).
 
