@@ -23,12 +23,15 @@ def main():
     a = ap.parse_args()
     rows = list(csv.DictReader(open(a.csv)))
     panels = sorted({(r["mesh"], int(r["level"])) for r in rows})
-    fig, axes = plt.subplots(1, len(panels), figsize=(4.6 * len(panels), 4.2), squeeze=False)
-    for ax, (mesh, level) in zip(axes[0], panels):
+    cols = min(2, len(panels))
+    rows_n = (len(panels) + cols - 1) // cols
+    fig, axes = plt.subplots(rows_n, cols, figsize=(5.6 * cols, 4.4 * rows_n), squeeze=False)
+    for ax, (mesh, level) in zip(axes.ravel(), panels):
         curves = defaultdict(list)
         for r in rows:
             if r["mesh"] == mesh and int(r["level"]) == level and r["form"] != "dense" and float(r["rel_rmse_pct"]) > 0:
-                curves[(r["form"], r["map"])].append((float(r["size_pct"]), float(r["rel_rmse_pct"])))
+                form = "haar" if r["form"] == "haar" else "SH orders 2-10"
+                curves[(form, r["map"])].append((float(r["size_pct"]), float(r["rel_rmse_pct"])))
         for (form, m), pts in sorted(curves.items()):
             pts.sort()
             ax.plot(*zip(*pts), "o-" if form == "haar" else "s--", color=COLOURS.get(m, "k"), ms=3,

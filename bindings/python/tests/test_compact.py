@@ -75,3 +75,17 @@ def test_compact_file_and_errors(small_transport, tmp_path, device):
         small_transport.compress(keep=small_transport.cell_count + 1)
     with pytest.raises(pprt.Error, match="no dense buffer"):
         c.cl_buffer_ptr
+
+
+def test_bake_compresses_as_it_shades(device):
+    """compress_keep: the bake's compact transport equals compressing its dense bake."""
+    from conftest import bumpy
+
+    scene = pprt.Scene.from_arrays(*bumpy(2), albedo=0.8, device=device)
+    dense = pprt.bake(scene, level=3, bounces=2)
+    compact = pprt.bake(scene, level=3, bounces=2, compress_keep=40)
+    assert compact.compact and compact.coefficient_count == 40 * compact.vertex_count
+    light = np.random.default_rng(2).uniform(0, 1, (compact.cell_count, 3)).astype(np.float32)
+    np.testing.assert_array_equal(compact.relight(light), dense.compress(keep=40).relight(light))
+    with pytest.raises(pprt.Error, match="compress_keep"):
+        pprt.bake(scene, level=3, compress_keep=0.5)
