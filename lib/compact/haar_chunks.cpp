@@ -127,7 +127,6 @@ void HaarChunkCompressor::setThreshold() {
   if (observed_ != chunks())
     fail(PPRT_ERROR_INVALID_OPERATION, "collect before every chunk was observed (" + std::to_string(observed_) + " of " +
                                            std::to_string(chunks()) + ")");
-  const uint32_t perFace = chunks() / 6;
   std::vector<float> c(chunks());
   for (size_t r = 0; r < rows_; ++r) {
     coarse(r, c.data());
@@ -138,7 +137,6 @@ void HaarChunkCompressor::setThreshold() {
       rowMax_[r] = std::max(rowMax_[r], std::fabs(x));
     }
   }
-  (void)perFace;
   threshold_ = haarThreshold(count_, energy_, rows_, budget_);
   masks_.assign(rows_ * ((cells_ + 31) / 32), 0);
   boundaryMasks_.assign(masks_.size(), 0);
@@ -217,6 +215,9 @@ HaarTransport HaarChunkCompressor::finish() {
   t.masks.assign(rows_ * words, 0);
   std::vector<size_t> cursor(chunks(), 0);
   std::vector<int16_t> values;
+  size_t bound = rows_ * size_t(chunks());  // the coarse coefficients, at most
+  for (const auto& v : chunkValues_) bound += v.size();
+  values.reserve(bound);  // no regrowth: the peak stays the chunks' values plus the result's
   t.offsets.assign(rows_ + 1, 0);
   for (size_t r = 0; r < rows_; ++r) {
     coarse(r, c.data());
