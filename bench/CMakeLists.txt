@@ -21,4 +21,8 @@ target_compile_options(pprt-time-vs-error PRIVATE ${PPRT_WARNINGS})
 if(TARGET pprt-cluster)
   add_custom_target(cluster-bench COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/cluster_bench.sh ${CMAKE_BINARY_DIR}
     DEPENDS pprt-cluster USES_TERMINAL)
+  # MPI_Bcast timing for the emulated cluster (bench/netcluster.sh, docs/netcluster.md).
+  find_package(MPI REQUIRED COMPONENTS C)
+  add_executable(pprt-bcast-bench bcast_bench.c)
+  target_link_libraries(pprt-bcast-bench PRIVATE MPI::MPI_C)
 endif()
