@@ -18,6 +18,14 @@ target_compile_options(pprt_test_shapes PRIVATE ${PPRT_WARNINGS} -Wno-maybe-unin
 add_library(pprt_test_support STATIC support.cpp)
 target_link_libraries(pprt_test_support PUBLIC pprt_test_shapes pprt_catch_main)
 # The CLI tests' mesh maker (tests/make_mesh.cpp): bakes files the suite wrote itself.
+# tests/cli_cluster.sh preloads it into pprt-cluster: MPI calls from a helper thread are counted
+# (pprt-cluster asks for MPI_THREAD_FUNNELED).
+if(TARGET pprt-cluster)
+  find_package(MPI REQUIRED COMPONENTS C)
+  add_library(pprt_mpi_thread_check SHARED mpi_thread_check.c)
+  target_link_libraries(pprt_mpi_thread_check PRIVATE MPI::MPI_C Threads::Threads)
+  set_target_properties(pprt_mpi_thread_check PROPERTIES C_STANDARD 11)
+endif()
 add_executable(pprt-test-mesh make_mesh.cpp)
 target_link_libraries(pprt-test-mesh PRIVATE pprt_test_shapes)
 target_compile_options(pprt-test-mesh PRIVATE ${PPRT_WARNINGS})
@@ -121,6 +129,13 @@ foreach(script ${PPRT_SHELL_TESTS})
   endif()
   add_test(NAME ${name} COMMAND bash ${script})
   set_tests_properties(${name} PROPERTIES TIMEOUT 900 LABELS core ENVIRONMENT "${PPRT_SHELL_ENV}")
+  if(name STREQUAL "cli_cluster")
+    # Without mpiexec on PATH the MPI test fails (it must not pass by skipping its runs).
+    add_test(NAME cli_cluster_without_mpiexec COMMAND bash -c
+      "out=$(env PATH=/nonexistent /bin/bash \"$0\" 2>&1); rc=$?; echo \"$out\"; [ $rc -ne 0 ] && grep -q 'no mpiexec on PATH' <<< \"$out\""
+      ${script})
+    set_tests_properties(cli_cluster_without_mpiexec PROPERTIES TIMEOUT 60 LABELS core ENVIRONMENT "${PPRT_SHELL_ENV}")
+  endif()
 endforeach()
 foreach(script ${PPRT_SHELL_DATA_TESTS})
   get_filename_component(name ${script} NAME_WE)

@@ -25,13 +25,34 @@ opts=(--max-level 2 --bounces 8 -q --heartbeat-timeout 20)
 "$pprt" bake scene.ply --progressive --level 2 --bounces 8 -o ref.pprt -q
 
 # Same answer as the single-node bake, every mode, every level; a shuffled task order for v2.
-mpi scene.ply "${opts[@]}" --mode v1 -o v1.pprt
+# v1 and v2 run with an MPI shim preloaded that counts MPI calls made from a helper thread: none
+# may be (pprt-cluster asks for MPI_THREAD_FUNNELED).
+shim="$PPRT_BUILD_DIR/tests/libpprt_mpi_thread_check.so"
+[ -f "$shim" ] || fail "no $shim (built with pprt-cluster)"
+funneled() {  # funneled <log>: every rank made MPI calls, none from a helper thread
+  [ "$(grep -c '^mpi-thread-check: rank [0-9]*: [1-9][0-9]* calls, ' "$1")" = 3 ] || { cat "$1"; fail "$1: the shim did not report 3 ranks"; }
+  if grep '^mpi-thread-check:' "$1" | grep -v ' 0 from other threads'; then fail "MPI called from a helper thread ($1)"; fi
+}
+timeout 120 mpiexec -n 3 -genv LD_PRELOAD "$shim" "$cluster" scene.ply "${opts[@]}" --mode v1 -o v1.pprt 2> v1.mpi.log
+funneled v1.mpi.log
 # zlib forced on (auto, the default, leaves it off where the link is faster than zlib, as here).
 mpi scene.ply "${opts[@]}" --mode v1 --compress on -o v1z.pprt
-mpi scene.ply "${opts[@]}" --mode v2 -o v2.pprt --shuffle-tasks 17
+timeout 120 mpiexec -n 3 -genv LD_PRELOAD "$shim" "$cluster" scene.ply "${opts[@]}" --mode v2 -o v2.pprt \
+  --shuffle-tasks 17 2> v2.mpi.log
+funneled v2.mpi.log
 mpi scene.ply "${opts[@]}" --mode auto -o auto.pprt > /dev/null
 # Other rank counts: 2 (one worker) and 4 (three workers; the 2 cores oversubscribed, tiny scene).
-timeout 120 mpiexec -n 2 "$cluster" scene.ply "${opts[@]}" --mode v1 -o p2.pprt --shuffle-tasks 5
+# P = 2 bound to a core each where there are 2: the thread budget comes from the node's masks.
+cores=$(nproc)
+bind=()
+[ "$cores" -ge 2 ] && bind=(-bind-to core:$((cores / 2)))
+timeout 120 mpiexec -n 2 "${bind[@]}" "$cluster" scene.ply "${opts[@]}" --mode v1 -o p2.pprt --shuffle-tasks 5
+python3 -c "
+import json, sys
+j = json.load(open('p2.report.json')); cores = int(sys.argv[1]); bound = cores >= 2
+want = cores // 2 if bound else 1
+assert j['threads_per_rank'] == want and j['node_cpus'] == (2 * (cores // 2) if bound else cores), (j['threads_per_rank'], j['node_cpus'], want)
+" "$cores" || fail "P = 2 (bound: ${bind[*]}): wrong threads per rank or node CPUs"
 timeout 120 mpiexec -n 4 "$cluster" scene.ply "${opts[@]}" --mode v1 -o p4.pprt --shuffle-tasks 9
 timeout 120 mpiexec -n 4 "$cluster" scene.ply "${opts[@]}" --mode v2 -o p4v2.pprt
 grep -q '"compress": "on"' v1z.report.json || fail "v1z report does not say zlib was on"
@@ -57,6 +78,20 @@ grep -q ",ir," v1.timeline.csv || fail "V1 timeline lacks worker IR"
 grep -q ",master-ir," v2.timeline.csv || fail "V2 timeline lacks master IR"
 python3 -c "import json; j=json.load(open('auto.report.json')); m=j['levels'][-1]['model']; assert 'after_trace_v1' in m and 'forecast_v2' in m" \
   || fail "auto report lacks the model"
+
+# Every rank's clock starts at the barrier before loading, P = 1 as P >= 2: with loading slowed by
+# 1.5 s, level 0 is ready after it in both (timed from after loading, P = 1 was not).
+for p in 1 3; do
+  timeout 120 mpiexec -n $p "$cluster" scene.ply --max-level 0 --bounces 2 -q --mode v2 --test-load-delay-ms 1500 \
+    -o slow$p.pprt
+  python3 -c "
+import json, sys
+j = json.load(open(sys.argv[1]))
+assert j['time_origin'].startswith('start barrier'), j.get('time_origin')
+pub = j['publications'][0]['ms']; lvl = j['levels'][0]['published_ms']
+assert pub >= 1500 and lvl >= 1500 and abs(pub - lvl) < 1, (pub, lvl)
+" slow$p.report.json || fail "P = $p: level 0 was not timed from before loading"
+done
 
 # auto prints its prediction and what happened.
 mpi scene.ply --max-level 2 --bounces 8 --mode auto -o auto2.pprt > auto.log

@@ -8,6 +8,7 @@
 #include <numeric>
 #include <random>
 
+#include "cluster/budget.h"
 #include "cluster/codec.h"
 #include "cluster/model.h"
 #include "cluster/partition.h"
@@ -218,9 +219,10 @@ TEST_CASE("V1: DS rows of ranges and bounce-major IR over row ranges equal runBa
       LevelReport rep;
       std::vector<double> active;
       bounceMajorIr(vis.A, ch, uint32_t(nv), cells, o, T, rep, active,
-                    [&](int, const std::vector<uint32_t>&, const std::vector<float>& prev,
+                    [&](int, const std::vector<uint32_t>&, std::vector<float>& prev,
                         const std::vector<uint32_t>& widths, std::vector<float>& energy, std::vector<float>& next) {
                       const size_t na = widths.size();
+                      next.assign(prev.size(), 0.0f);
                       for (const Range& r : randomRanges(rows, 4, widths.size() * 7 + 1)) {
                         std::vector<float> e, v;
                         ir.run(prev.data(), widths, r.begin, r.end, e, v);
@@ -321,3 +323,45 @@ TEST_CASE("threshold model: costs move the predictions the right way; the foreca
   CHECK(f.chunkBounces == Approx(24 * 3));
 }
 
+
+TEST_CASE("threads per rank from the node's affinity masks: shared cores divided, bound cores kept", "[cluster]") {
+  using Masks = std::vector<std::vector<int>>;
+  // Unbound: every rank may use every core, so they share them.
+  CHECK(threadBudget(Masks{{0, 1, 2, 3}, {0, 1, 2, 3}}, 0) == 2);
+  CHECK(threadBudget(Masks{{0, 1}, {0, 1}, {0, 1}}, 2) == 1);  // oversubscribed: at least 1
+  // Bound (mpiexec -bind-to core:2): each mask is the rank's own share already. Dividing the
+  // affinity count by the ranks on the node (the old rule) gave 1 here.
+  CHECK(threadBudget(Masks{{0, 1}, {2, 3}}, 0) == 2);
+  CHECK(threadBudget(Masks{{0, 1}, {2, 3}}, 1) == 2);
+  CHECK(threadBudget(Masks{{0, 1, 2, 3, 4, 5, 6, 7}, {8, 9, 10, 11, 12, 13, 14, 15}}, 1) == 8);
+  // Overlapping masks: a shared core counts half.
+  CHECK(threadBudget(Masks{{0, 1, 2}, {2, 3}}, 0) == 2);  // 1 + 1 + 1/2
+  CHECK(threadBudget(Masks{{0, 1, 2}, {2, 3}}, 1) == 1);  // 1/2 + 1
+  CHECK(threadBudget(Masks{{5}}, 0) == 1);
+  CHECK(nodeCpus(Masks{{0, 1}, {2, 3}}) == 4);
+  CHECK(nodeCpus(Masks{{0, 1, 2}, {2, 3}}) == 4);
+  CHECK(nodeCpus(Masks{{0, 1}, {0, 1}}) == 2);
+  CHECK_THROWS(threadBudget(Masks{{0}}, 1));
+}
+
+TEST_CASE("chunks packed in place equal packChunks, and unpack back", "[cluster][parts]") {
+  const size_t rows = 37;
+  const std::vector<uint32_t> columns{64, 17, 64, 1, 40};
+  std::vector<float> chunks(columns.size() * rows * kIrWidth);
+  std::mt19937 rng(5);
+  for (float& x : chunks) x = float(rng() % 1000) / 7.0f;
+  const Bytes want = packChunks(chunks, columns, rows);
+  std::vector<float> inPlace = chunks;
+  const size_t n = packChunksInPlace(inPlace, columns, rows);
+  REQUIRE(n * sizeof(float) == want.size());
+  CHECK(std::memcmp(inPlace.data(), want.data(), want.size()) == 0);
+  std::vector<float> back = unpackChunks(want, columns, rows);
+  for (size_t c = 0; c < columns.size(); ++c)
+    for (size_t r = 0; r < rows; ++r)
+      for (size_t j = 0; j < kIrWidth; ++j) {
+        const size_t i = (c * rows + r) * kIrWidth + j;
+        REQUIRE(back[i] == (j < columns[c] ? chunks[i] : 0.0f));
+      }
+  std::vector<float> tooFew(rows * kIrWidth);
+  CHECK_THROWS(packChunksInPlace(tooFew, columns, rows));
+}

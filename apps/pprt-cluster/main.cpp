@@ -63,6 +63,7 @@ int main(int argc, char** argv) {
   app.add_option("--max-message", t.maxMessageBytes, "tests: largest single MPI message in bytes")->group("");
   app.add_option("--shuffle-tasks", t.shuffleSeed, "tests: hand tasks out in a seeded random order")->group("");
   app.add_option("--inject-fault", t.injectFault, "tests: rank=R,kind=error|opencl|kill|hang[,level=L][,task=N]")->group("");
+  app.add_option("--test-load-delay-ms", t.loadDelayMs, "tests: sleep before loading the scene")->group("");
 
   std::string ca, cb;
   double tolerance = 1e-6;

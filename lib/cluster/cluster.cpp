@@ -1,5 +1,6 @@
 #include "cluster/cluster.h"
 
+#include <sched.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -11,7 +12,10 @@
 #include <cstdlib>
 #include <nlohmann/json.hpp>
 #include <sstream>
+#include <thread>
+#include <chrono>
 
+#include "cluster/budget.h"
 #include "cluster/internal.h"
 #include "core/sysinfo.h"
 #include "io/pprt_file.h"
@@ -158,6 +162,8 @@ uint64_t sceneFingerprint(const SceneData& s, const RunOptions& o) {
 }
 
 void prepareContext(Context& c) {
+  // Test hook: a slow load, so a test can see that every rank's clock starts before loading.
+  if (c.opt.loadDelayMs > 0) std::this_thread::sleep_for(std::chrono::duration<double, std::milli>(c.opt.loadDelayMs));
   c.scene = loadClusterScene(c.opt);
   c.channels = (c.opt.skipGrey && c.scene->greyAlbedo()) ? 1u : 3u;
   c.fingerprint = sceneFingerprint(*c.scene, c.opt);
@@ -175,6 +181,25 @@ void prepareContext(Context& c) {
   b.reuseRays = c.opt.reuseRays;
   b.threads = c.threads;
 }
+
+namespace {
+// The CPUs each rank of the node may use (sched_getaffinity), gathered over the node's communicator.
+std::vector<std::vector<int>> nodeAffinity(MPI_Comm node, int ranks) {
+  cpu_set_t own;
+  CPU_ZERO(&own);
+  if (sched_getaffinity(0, sizeof own, &own) != 0) {
+    // No mask: every CPU the system has (as hardwareThreads() assumes then).
+    for (int cpu = 0; cpu < hardwareThreads() && cpu < CPU_SETSIZE; ++cpu) CPU_SET(cpu, &own);
+  }
+  std::vector<cpu_set_t> all(static_cast<size_t>(ranks));
+  MPI_Allgather(&own, int(sizeof own), MPI_BYTE, all.data(), int(sizeof own), MPI_BYTE, node);
+  std::vector<std::vector<int>> cpus(static_cast<size_t>(ranks));
+  for (size_t r = 0; r < all.size(); ++r)
+    for (int cpu = 0; cpu < CPU_SETSIZE; ++cpu)
+      if (CPU_ISSET(cpu, &all[r])) cpus[r].push_back(cpu);
+  return cpus;
+}
+}  // namespace
 
 int runCluster(const ClusterOptions& options) { return runCluster(options, ClusterTesting{}); }
 
@@ -197,11 +222,16 @@ int runCluster(const ClusterOptions& options, const ClusterTesting& testing) {
   }
   // Thread budget: the node's cores shared by the ranks on it, so P ranks on one machine do not
   // oversubscribe it; PoCL reads its pool size before the first OpenCL call, Embree gets it directly.
+  // From every local rank's affinity mask (threadBudget): a bound rank's mask is already its own share.
   MPI_Comm node;
   MPI_Comm_split_type(MPI_COMM_WORLD, MPI_COMM_TYPE_SHARED, c.rank, MPI_INFO_NULL, &node);
   MPI_Comm_size(node, &c.localRanks);
+  int localRank = 0;
+  MPI_Comm_rank(node, &localRank);
+  const std::vector<std::vector<int>> masks = nodeAffinity(node, c.localRanks);
   MPI_Comm_free(&node);
-  c.threads = c.opt.threads > 0 ? c.opt.threads : std::max(1, hardwareThreads() / c.localRanks);
+  c.nodeCpus = nodeCpus(masks);
+  c.threads = c.opt.threads > 0 ? c.opt.threads : threadBudget(masks, size_t(localRank));
   setenv("POCL_MAX_PTHREAD_COUNT", std::to_string(c.threads).c_str(), 1);
   // Errors come back as codes: a dead peer is reported with its rank, not as an abort inside MPI.
   MPI_Comm_set_errhandler(MPI_COMM_WORLD, MPI_ERRORS_RETURN);
@@ -275,6 +305,13 @@ int runSingleNode(Context& c) {
   writePublicationsCsv(prefix + ".levels.csv", pubs);
   const std::string reportPath = c.opt.report.empty() ? stripExtension(c.opt.output) + ".report.json" : c.opt.report;
   nlohmann::json j = nlohmann::json::parse(res.reportJson);
+  // runBake times its levels from its own start, after loading; the cluster's times (P >= 2 too)
+  // start at the barrier before loading, so every published_ms here shares that origin.
+  for (auto& L : j["levels"]) L["published_ms"] = L.value("published_ms", 0.0) + start;
+  j["time_origin"] = "start barrier, before loading the scene";
+  j["node_cpus"] = c.nodeCpus;
+  j["final_transport_bytes"] = int64_t(c.channels) * int64_t(c.scene->vertexCount()) *
+                               int64_t(cellCount(c.opt.maxLevel)) * int64_t(sizeof(float));
   j["ranks"] = 1;
   j["threads_per_rank"] = c.threads;
   j["publications"] = nlohmann::json::array();

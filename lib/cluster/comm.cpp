@@ -14,7 +14,13 @@ namespace pprt::cluster {
 
 void nap() { std::this_thread::sleep_for(std::chrono::microseconds(300)); }
 
-double wallMs() { return MPI_Wtime() * 1000.0; }
+// steady_clock, not MPI_Wtime: the clock is read from helper threads too (the V2 job, the writer),
+// and under MPI_THREAD_FUNNELED only the main thread may call MPI. The timeline's origin is each
+// rank's own reading at the start barrier, as it was with MPI_Wtime (not a global clock either).
+double wallMs() {
+  using namespace std::chrono;
+  return duration<double, std::milli>(steady_clock::now().time_since_epoch()).count();
+}
 
 Link::~Link() {
   // Never block in a destructor; a clean shutdown flushes first.
@@ -178,7 +184,7 @@ void waitAll(std::vector<MPI_Request>& reqs, const std::function<void()>& pump) 
 }  // namespace
 
 BcastStats broadcastBlocks(MPI_Comm comm, int root, Bytes& data, uint64_t rawBytes, bool compress, size_t blockBytes,
-                           const std::function<void()>& pump) {
+                           const std::function<void()>& pump, const uint8_t* rootView) {
   BcastStats st;
   st.rawBytes = rawBytes;
   if (blockBytes == 0) blockBytes = kDefaultBlockBytes;
@@ -192,7 +198,8 @@ BcastStats broadcastBlocks(MPI_Comm comm, int root, Bytes& data, uint64_t rawByt
     return st;
   }
   if (rank == root) {
-    if (data.size() != rawBytes) fail(PPRT_ERROR_INVALID_ARGUMENT, "broadcast: root data size mismatch");
+    if (!rootView && data.size() != rawBytes) fail(PPRT_ERROR_INVALID_ARGUMENT, "broadcast: root data size mismatch");
+    const uint8_t* src = rootView ? rootView : data.data();
     Channel<Block> ready;
     double compressMs = 0;
     std::exception_ptr error;
@@ -200,8 +207,8 @@ BcastStats broadcastBlocks(MPI_Comm comm, int root, Bytes& data, uint64_t rawByt
       try {
         for (size_t k = 0; k < n; ++k) {
           Timer t;
-          size_t off = k * blockBytes, len = std::min(blockBytes, data.size() - off);
-          Block b = encodeBlock(data.data() + off, len, compress);
+          size_t off = k * blockBytes, len = std::min(blockBytes, size_t(rawBytes) - off);
+          Block b = encodeBlock(src + off, len, compress);
           compressMs += t.ms();
           ready.push(std::move(b));
         }

@@ -70,8 +70,9 @@ struct BcastStats {
 // filled). Collective over comm; every rank must pass the same rawBytes, compress and blockBytes.
 // Pipelined: the root compresses block k+1 in a helper thread while block k travels (MPI_Ibcast),
 // and receivers decompress block k in a helper thread while k+1 arrives.
+// rootView: at the root, the bytes to send instead of `data` (not copied into it).
 BcastStats broadcastBlocks(MPI_Comm comm, int root, Bytes& data, uint64_t rawBytes, bool compress, size_t blockBytes,
-                           const std::function<void()>& pump);
+                           const std::function<void()>& pump, const uint8_t* rootView = nullptr);
 
 // The text of an MPI error code.
 std::string mpiErrorText(int rc);
@@ -80,6 +81,6 @@ std::string mpiErrorText(int rc);
 // ranks' compute threads need (several ranks share a node here).
 void nap();
 
-double wallMs();  // MPI_Wtime in ms
+double wallMs();  // a monotonic clock in ms, callable from any thread (no MPI call)
 
 }  // namespace pprt::cluster

@@ -50,13 +50,14 @@ struct RunOptions : ClusterOptions, ClusterTesting {};
 struct Context {
   RunOptions opt;
   int rank = 0, size = 1, threads = 1, localRanks = 1, pid = 0;
+  int nodeCpus = 1;  // CPUs the ranks of this node may use together (the union of their masks)
   std::string host;
   MPI_Comm world = MPI_COMM_WORLD, bcast = MPI_COMM_NULL;
   std::shared_ptr<SceneData> scene;
   uint32_t channels = 1;
   BakeOptions bake;
   uint64_t fingerprint = 0;
-  double t0 = 0;  // MPI_Wtime (ms) at the start barrier: the common clock of the timeline
+  double t0 = 0;  // wallMs() at the start barrier, before loading: the origin of every time, P = 1 too
   std::mutex lock;
   std::vector<Interval> intervals;
 

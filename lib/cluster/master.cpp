@@ -31,6 +31,7 @@ int Master::run() {
     log("resume: every level 0..%d is already there; nothing to do\n", c_.opt.maxLevel);
     removeCheckpoints(c_.opt.output, c_.opt.maxLevel);
   } else {
+    rssBeforeLevels_ = currentRssBytes();
     levels(first, std::move(resumed));
   }
   finish();
@@ -99,9 +100,12 @@ void Master::startCheckpointsLocked(int written) {
     std::shared_future<void> before = ckptWrite_;
     const std::string path = checkpointPath(c_.opt.output, r);
     const uint64_t fingerprint = ckptFingerprint_;
-    ckptWrite_ = std::async(std::launch::async, [before, vis, path, fingerprint] {
+    // Drops the rays and the previous write once done (see publish: std::async keeps its callable).
+    ckptWrite_ = std::async(std::launch::async, [before, vis, path, fingerprint]() mutable {
                    if (before.valid()) before.wait();
+                   before = std::shared_future<void>();
                    writeCheckpoint(path, *vis, fingerprint);
+                   vis.reset();
                  }).share();
   }
 }
@@ -228,8 +232,13 @@ std::future<void> Master::shade(int r, const std::shared_ptr<Visibility>& vis) {
       }
       std::shared_ptr<Transport> t = shadeVisibility(dev_, *c_.scene, *vis, bakeOptions(r), c_.channels, rep, {});
       c_.interval(r, "master-ir", 0, s, c_.now());
-      std::vector<float> host(t->floatCount());
-      t->read(host.data());
+      // No host copy of the last level: the writer writes it from the mapped device buffer. A level
+      // before it keeps one (a quarter of the next level or less) for the last level's model.
+      std::shared_ptr<std::vector<float>> host;
+      if (r < c_.opt.maxLevel) {
+        host = std::make_shared<std::vector<float>>(t->floatCount());
+        t->read(host->data());
+      }
       {
         std::lock_guard<std::mutex> g(pubLock_);
         LevelRun& L = levelRuns_[idx];
@@ -249,7 +258,7 @@ std::future<void> Master::shade(int r, const std::shared_ptr<Visibility>& vis) {
   }
   std::vector<float> T0 = dsPass(idx, *vis);
   std::vector<float> T = v1Ir(idx, *vis, std::move(T0));
-  publish(idx, std::move(T), nullptr);
+  publish(idx, std::make_shared<const std::vector<float>>(std::move(T)), nullptr);
   std::promise<void> done;
   done.set_value();
   return done.get_future();
@@ -344,8 +353,8 @@ std::vector<float> Master::v1Ir(size_t idx, const Visibility& vis, std::vector<f
     ps.name = "bcast A";
     ps.level = level;
     ps.startMs = c_.now();
-    const bool zlib = compressBroadcast(data, 0);
-    ps.bcast = broadcast(level, 0, kBcastA, data, {}, zlib);
+    const bool zlib = compressBroadcast(data.data(), data.size(), 0);
+    ps.bcast = broadcast(level, 0, kBcastA, data.data(), data.size(), {}, zlib);
     ps.endMs = c_.now();
     noteBcast(ps.bcast, 0, zlib);
     run.passes.push_back(ps);
@@ -354,7 +363,7 @@ std::vector<float> Master::v1Ir(size_t idx, const Visibility& vis, std::vector<f
   const size_t rows = A.rows();
   PartitionRule rule{c_.opt.taskFactor, std::max<uint64_t>(c_.opt.taskMin, 256), 1};
   const std::vector<Range> plan = planTasks(rows, W_, rule);
-  auto oneBounce = [&](int b, const std::vector<uint32_t>& activeIds, const std::vector<float>& prev,
+  auto oneBounce = [&](int b, const std::vector<uint32_t>& activeIds, std::vector<float>& prev,
                        const std::vector<uint32_t>& widths, std::vector<float>& energy, std::vector<float>& next) {
     // T_{b-1} of the running chunks to every worker, only the columns that carry data: a chunk
     // narrower than 64 cells is zero past its width (levels 0, 1), except runBake's stale columns
@@ -365,18 +374,24 @@ std::vector<float> Master::v1Ir(size_t idx, const Visibility& vis, std::vector<f
     ByteWriter cw;
     cw.putVec(widths);
     cw.putVec(packed);
-    Bytes data = packChunks(prev, packed, size_t(ch) * nv_);
+    // Packed and broadcast in prev's own storage, then freed before T_b is allocated: the master
+    // holds T and one of T_{b-1}, T_b (its peak within 2x the final T; tests/cli_cluster.sh).
+    const size_t prevFloats = prev.size();
+    const size_t packedFloats = packChunksInPlace(prev, packed, size_t(ch) * nv_);
+    const uint8_t* data = reinterpret_cast<const uint8_t*>(prev.data());
+    const size_t dataBytes = packedFloats * sizeof(float);
     PassStat bs;
     bs.name = "bcast T" + std::to_string(b - 1);
     bs.level = level;
     bs.bounce = b;
     bs.startMs = c_.now();
-    const bool zlib = compressBroadcast(data, b == 1 ? 1 : 2);
-    bs.bcast = broadcast(level, b, kBcastT, data, cw.take(), zlib);
+    const bool zlib = compressBroadcast(data, dataBytes, b == 1 ? 1 : 2);
+    bs.bcast = broadcast(level, b, kBcastT, data, dataBytes, cw.take(), zlib);
     bs.endMs = c_.now();
     noteBcast(bs.bcast, b == 1 ? 1 : 2, zlib);
     run.passes.push_back(bs);
-    data = Bytes();
+    prev = std::vector<float>();
+    next.assign(prevFloats, 0.0f);
     // IR pass: row ranges of A on demand.
     const size_t na = widths.size();
     PassStat ip;

@@ -129,7 +129,7 @@ private:
                const std::function<void(size_t, int, const Header&, Bytes&)>& onResult, const char* what);
 
   // Every worker must be waiting. what: kBcastA / kBcastT / kBcastCalib.
-  BcastStats broadcast(int level, int bounce, uint32_t what, Bytes& data, Bytes ctrl, bool compress);
+  BcastStats broadcast(int level, int bounce, uint32_t what, const uint8_t* data, size_t bytes, Bytes ctrl, bool compress);
 
   void calibrate();
 
@@ -137,7 +137,7 @@ private:
   // Whether to zlib a broadcast of this kind (0 A, 1 T0, 2 T_b): as --compress says, or in auto
   // mode the faster by the broadcast model, from the calibrated bandwidth and zlib's speed and ratio
   // on a sample of the first such broadcast (then kept for the run: the data's kind decides).
-  bool compressBroadcast(const Bytes& data, int kind);
+  bool compressBroadcast(const uint8_t* data, size_t bytes, int kind);
 
   // PoCL compiles each kernel's work-group function on its first launch (~0.1 s each): done once here
   // through shadeVisibility on a 64-vertex piece of the scene, so level 0 is not charged for it.
@@ -225,14 +225,17 @@ private:
   std::vector<float> v1Ir(size_t idx, const Visibility& vis, std::vector<float> T);
 
   // ---- publication (master_publish.cpp): the writer thread, level files, the end's report
-  std::vector<float> lastTransport();
+  // The last published level before the last one (host floats), for the model's compression samples.
+  std::shared_ptr<const std::vector<float>> lastTransport();
 
   // The level's transport is complete on the master (the paper's publication instant, Table 2):
   // record it, then write it in a writer thread (level order), so disk time never holds the master's
   // next IR back. The file is written atomically; the last level's is copied to the output name.
-  void publish(size_t idx, std::vector<float> T, std::shared_ptr<Transport> onDevice);
+  // host or onDevice holds the level (V1: host; V2: the device's, plus a host copy before the last
+  // level): no other copy of it is made, so the master's peak stays within 2x the final transport.
+  void publish(size_t idx, std::shared_ptr<const std::vector<float>> host, std::shared_ptr<Transport> onDevice);
 
-  void writeLevel(size_t idx, const LevelRun& snapshot, const std::vector<float>& T, Transport* onDevice);
+  void writeLevel(size_t idx, const LevelRun& snapshot, const std::vector<float>* host, Transport* onDevice);
 
   std::shared_future<void> currentWriter();
 
@@ -253,6 +256,7 @@ private:
   std::vector<std::vector<float>> envLevels_;
   double lastBeat_ = 0, graceUntil_ = 0, setupMs_ = 0, calDsMs_ = 0, calNzMs_ = 0;
   int resumedFrom_ = -1;
+  int64_t rssBeforeLevels_ = 0;  // VmRSS once set up (runtime, scene, kernels), before level 0
   bool diagnosing_ = false, stopping_ = false;
   std::mutex printLock_, pubLock_;
   LevelRun tracedRun_;  // the level trace() returned last, until shade() takes it
@@ -269,7 +273,7 @@ private:
   int jobLevel_ = -1;
   std::deque<LevelRun> levelRuns_;  // deque: the V2 job holds an index while runs are added
   std::vector<Publication> pubs_;
-  std::vector<float> lastT_;
+  std::shared_ptr<const std::vector<float>> lastT_;
   Meter meter_;
   Costs costs_;
   bool haveBcastA_ = false, haveBcastT0_ = false, haveBcastTb_ = false;

@@ -233,7 +233,8 @@ void Master::runPass(PassStat& stat, const std::vector<Range>& plan, uint64_t se
 }
 
 // Every worker must be waiting. what: kBcastA / kBcastT / kBcastCalib.
-BcastStats Master::broadcast(int level, int bounce, uint32_t what, Bytes& data, Bytes ctrl, bool compress) {
+BcastStats Master::broadcast(int level, int bounce, uint32_t what, const uint8_t* data, size_t bytes, Bytes ctrl,
+                             bool compress) {
   if (int(waiting_.size()) != W_) fatal("internal: broadcast while workers are busy");
   const double start = c_.now();
   for (int w : waiting_) {
@@ -242,16 +243,17 @@ BcastStats Master::broadcast(int level, int bounce, uint32_t what, Bytes& data, 
     h.level = uint32_t(level);
     h.bounce = uint32_t(bounce);
     h.task = what;
-    h.a = data.size();
+    h.a = bytes;
     h.b = c_.opt.blockBytes;
     h.flags = compress ? uint32_t(kCompress) : 0u;
     link_.send(w, kTagDown, h, ctrl);
     info_[size_t(w)].doing = "receiving a broadcast";
   }
-  if (compress && what != kBcastCalib) pendingBcastRaw_ += data.size();
+  if (compress && what != kBcastCalib) pendingBcastRaw_ += bytes;
   BcastStats st;
   try {
-    st = broadcastBlocks(c_.bcast, 0, data, data.size(), compress, c_.opt.blockBytes, [&] { pump(); });
+    Bytes none;  // the root reads `data`
+    st = broadcastBlocks(c_.bcast, 0, none, bytes, compress, c_.opt.blockBytes, [&] { pump(); }, data);
   } catch (const std::exception& e) {
     fatal(std::string(e.what()) + "; " + suspect());
   }
@@ -268,7 +270,7 @@ void Master::calibrate() {
     x ^= x << 13, x ^= x >> 7, x ^= x << 17;
     data[i] = uint8_t(x);
   }
-  BcastStats st = broadcast(-1, 0, kBcastCalib, data, {}, false);
+  BcastStats st = broadcast(-1, 0, kBcastCalib, data.data(), data.size(), {}, false);
   costs_.bcastBytesPerMs = double(st.sentBytes) / std::max(1e-3, st.wallMs);
   std::vector<int> idle;
   idle.swap(waiting_);

@@ -6,16 +6,22 @@ namespace pprt::cluster {
 
 using json = nlohmann::json;
 
+namespace {
+std::shared_ptr<const std::vector<float>> lastOrEmpty(std::shared_ptr<const std::vector<float>> T) {
+  return T ? T : std::make_shared<const std::vector<float>>();
+}
+}  // namespace
+
 // Whether to zlib a broadcast of this kind (0 A, 1 T0, 2 T_b): as --compress says, or in auto
 // mode the faster by the broadcast model, from the calibrated bandwidth and zlib's speed and ratio
 // on a sample of the first such broadcast (then kept for the run: the data's kind decides).
-bool Master::compressBroadcast(const Bytes& data, int kind) {
+bool Master::compressBroadcast(const uint8_t* data, size_t bytes, int kind) {
   if (c_.opt.compress >= 0) return c_.opt.compress == 1;
   if (autoCompress_[kind] >= 0) return autoCompress_[kind] == 1;
-  if (data.size() < (size_t(64) << 10)) return false;  // too small to matter: decide on a later one
-  const size_t n = std::min(data.size(), size_t(256) << 10);
+  if (bytes < (size_t(64) << 10)) return false;  // too small to matter: decide on a later one
+  const size_t n = std::min(bytes, size_t(256) << 10);
   Timer t;
-  Block b = encodeBlock(data.data(), n, true);
+  Block b = encodeBlock(data, n, true);
   const double cms = t.ms();
   std::vector<uint8_t> back(n);
   Timer d;
@@ -25,13 +31,13 @@ bool Master::compressBroadcast(const Bytes& data, int kind) {
   Costs k = currentCosts();
   k.compressAuto = false;
   k.compress = true;
-  const double with = broadcastMs(double(data.size()), ratio, k, setup());
+  const double with = broadcastMs(double(bytes), ratio, k, setup());
   k.compress = false;
-  const double without = broadcastMs(double(data.size()), 1, k, setup());
+  const double without = broadcastMs(double(bytes), 1, k, setup());
   autoCompress_[kind] = with < without ? 1 : 0;
   static const char* names[] = {"A", "T0", "T_b"};
   log("broadcast: %s %s zlib (model for %.1f MB: %.0f ms with, ratio %.2f at %.0f MB/s, %.0f ms without, link %.0f MB/s)\n",
-      names[kind], with < without ? "with" : "without", double(data.size()) / 1e6, with, ratio, k.compressBytesPerMs / 1e3,
+      names[kind], with < without ? "with" : "without", double(bytes) / 1e6, with, ratio, k.compressBytesPerMs / 1e3,
       without, k.bcastBytesPerMs / 1e3);
   return autoCompress_[kind] == 1;
 }
@@ -170,7 +176,7 @@ Costs Master::currentCosts() {
 
 // The share of its threads' time a rank gets while every rank on the node computes.
 double Master::contention() const {
-  return std::min(1.0, double(hardwareThreads()) / double(std::max(1, c_.localRanks * c_.threads)));
+  return std::min(1.0, double(c_.nodeCpus) / double(std::max(1, c_.localRanks * c_.threads)));
 }
 
 Setup Master::setup() const {
@@ -178,7 +184,7 @@ Setup Master::setup() const {
   s.workers = W_;
   s.masterSpeed = 1;  // every rank has the same thread budget here
   s.blockBytes = double(c_.opt.blockBytes);
-  s.pipelined = c_.localRanks * c_.threads <= hardwareThreads();
+  s.pipelined = c_.localRanks * c_.threads <= c_.nodeCpus;
   return s;
 }
 
@@ -285,7 +291,7 @@ void Master::forecast(LevelRun& run, const Visibility* parent) {
     if (c_.opt.mode == "auto") log("model: no earlier level in this run to calibrate from; level %d decides after its trace\n", run.level);
     return;
   }
-  sampleCompression(*parent, lastTransport());
+  sampleCompression(*parent, *lastOrEmpty(lastTransport()));
   const double prevMaster = previousMasterMs();
   LevelShape f = forecastShape(earlier, run.level);
   Costs k = currentCosts();
@@ -303,7 +309,7 @@ void Master::forecast(LevelRun& run, const Visibility* parent) {
 std::string Master::decide(LevelRun& run, const Visibility& vis) {
   LevelShape s = run.shape;
   fillBounces(s);
-  sampleCompression(vis, lastTransport());
+  sampleCompression(vis, *lastOrEmpty(lastTransport()));
   Costs k = currentCosts();
   run.costs = k;
   run.v1Rest = predictV1(s, k, setup(), 0);

@@ -6,7 +6,7 @@ namespace pprt::cluster {
 
 using json = nlohmann::json;
 
-std::vector<float> Master::lastTransport() {
+std::shared_ptr<const std::vector<float>> Master::lastTransport() {
   std::lock_guard<std::mutex> g(pubLock_);
   return lastT_;
 }
@@ -14,18 +14,23 @@ std::vector<float> Master::lastTransport() {
 // The level's transport is complete on the master (the paper's publication instant, Table 2):
 // record it, then write it in a writer thread (level order), so disk time never holds the master's
 // next IR back. The file is written atomically; the last level's is copied to the output name.
-void Master::publish(size_t idx, std::vector<float> T, std::shared_ptr<Transport> onDevice) {
+void Master::publish(size_t idx, std::shared_ptr<const std::vector<float>> host, std::shared_ptr<Transport> onDevice) {
   const double ready = c_.now();
+  const size_t floats = host ? host->size() : onDevice->floatCount();
   LevelRun snapshot;
   {
     std::lock_guard<std::mutex> g(pubLock_);
     LevelRun& L = levelRuns_[idx];
     L.readyMs = ready;
     L.rep.publishedMs = ready;
-    L.rep.transportBytes = int64_t(T.size() * sizeof(float));
+    L.rep.transportBytes = int64_t(floats * sizeof(float));
     L.rep.peakRssBytes = peakRssBytes();
     pubs_.push_back({L.level, int(cellCount(L.level)), L.mode, ready});
-    lastT_ = T;
+    // Kept for the last level's model (its compression samples); the last level needs none after it.
+    if (L.level < c_.opt.maxLevel)
+      lastT_ = host;
+    else
+      lastT_.reset();
     snapshot = L;
   }
   const int r = snapshot.level;
@@ -34,23 +39,36 @@ void Master::publish(size_t idx, std::vector<float> T, std::shared_ptr<Transport
       (long long)snapshot.rep.raysReused, snapshot.rep.bouncesRun, levelPath(c_.opt.output, r).c_str());
   std::lock_guard<std::mutex> g(writerLock_);  // publish runs on the V2 job's thread too
   std::shared_future<void> before = writer_;
-  writer_ = std::async(std::launch::async, [this, idx, snapshot, T = std::move(T), onDevice, before]() {
+  // The task drops what it holds once written: std::async keeps the callable until the future's
+  // state goes, and each task holds the one before, so captures kept would pin every level's T.
+  writer_ = std::async(std::launch::async, [this, idx, snapshot, host = std::move(host), onDevice, before]() mutable {
               if (before.valid()) before.get();
-              writeLevel(idx, snapshot, T, onDevice.get());
+              before = std::shared_future<void>();
+              writeLevel(idx, snapshot, host.get(), onDevice.get());
+              host.reset();
+              onDevice.reset();
             }).share();
 }
 
-void Master::writeLevel(size_t idx, const LevelRun& snapshot, const std::vector<float>& T, Transport* onDevice) {
+void Master::writeLevel(size_t idx, const LevelRun& snapshot, const std::vector<float>* host, Transport* onDevice) {
   const double s = c_.now();
   const int r = snapshot.level;
   json j = levelJson(snapshot);
   j["cluster_fingerprint"] = fingerprintText();
   TransportFile f = transportFileOf(c_.scene->positions, c_.scene->normals, c_.scene->triangles, uint32_t(r),
                                     c_.channels, uint32_t(snapshot.rep.bouncesRun), j.dump(2));
-  f.transportView = T.data();  // written from the level's floats, not a copy of them
-  f.transportViewCount = T.size();
   const std::string path = levelPath(c_.opt.output, r);
-  writeTransportFile(path, f);
+  // Written from the level's floats, not a copy of them: the host's, or the mapped device buffer.
+  const size_t floats = host ? host->size() : onDevice->floatCount();
+  auto write = [&](const float* data) {
+    f.transportView = data;
+    f.transportViewCount = floats;
+    writeTransportFile(path, f);
+  };
+  if (host)
+    write(host->data());
+  else
+    onDevice->withHostView(write);
   if (r == c_.opt.maxLevel) {
     // The output is the last level's file: copied, not compressed a second time.
     writeAtomically(c_.opt.output, [&](const std::string& tmp) {
@@ -67,7 +85,7 @@ void Master::writeLevel(size_t idx, const LevelRun& snapshot, const std::vector<
     std::unique_ptr<Transport> own;
     if (!onDevice) {
       own = std::make_unique<Transport>(dev_, uint32_t(nv_), uint32_t(r), c_.channels);
-      own->write(T.data());
+      own->write(host->data());
       onDevice = own.get();
     }
     std::vector<float> rgb = relightHost(*onDevice, envLevels_[size_t(r)]);
@@ -85,7 +103,7 @@ void Master::writeLevel(size_t idx, const LevelRun& snapshot, const std::vector<
   }
   {
     std::lock_guard<std::mutex> g(fitLock_);
-    fitPublish_.add(1, double(T.size()) * 4, written - s);
+    fitPublish_.add(1, double(floats) * 4, written - s);
   }
 }
 
@@ -200,6 +218,8 @@ void Master::finish() {
   j["ranks"] = c_.size;
   j["threads_per_rank"] = c_.threads;
   j["ranks_on_master_node"] = c_.localRanks;
+  j["node_cpus"] = c_.nodeCpus;
+  j["time_origin"] = "start barrier, before loading the scene";
   j["vertices"] = nv_;
   j["triangles"] = c_.scene->triangleCount();
   j["channels"] = c_.channels;
@@ -217,6 +237,12 @@ void Master::finish() {
     j["compress_chosen"] = chosen;
   }
   j["setup_ms"] = setupMs_;
+  // The master's memory: its whole-process peak against the final transport (at most 2x: issue 22,
+  // bench/cluster_master_peak.sh), and what it held before the levels began.
+  j["peak_rss_bytes"] = peakRssBytes();
+  j["rss_before_levels_bytes"] = rssBeforeLevels_;
+  j["final_transport_bytes"] =
+      int64_t(c_.channels) * int64_t(nv_) * int64_t(cellCount(c_.opt.maxLevel)) * int64_t(sizeof(float));
   j["resumed_from_level"] = resumedFrom_;
   j["calibration"] = {{"bcast_mb_per_s", costs_.bcastBytesPerMs / 1e3}, {"p2p_mb_per_s", costs_.p2pBytesPerMs / 1e3}};
   j["costs"] = currentCosts().json();

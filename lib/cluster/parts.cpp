@@ -226,11 +226,13 @@ void bounceMajorIr(const SparseRows& A, uint32_t ch, uint32_t nv, uint32_t cells
   for (int b = 1; b <= o.bounces && !active.empty(); ++b) {
     std::vector<uint32_t> widths;
     for (uint32_t k : active) widths.push_back(std::min<uint32_t>(kIrWidth, cells - k * kIrWidth));
-    std::vector<float> energy(active.size() * ch * rows, 0.0f), next(prev.size(), 0.0f);
+    std::vector<float> energy(active.size() * ch * rows, 0.0f), next;
+    const size_t nextFloats = active.size() * chunkFloats;
     bounce(b, active, prev, widths, energy, next);
+    if (next.size() != nextFloats) fail(PPRT_ERROR_INVALID_OPERATION, "bounceMajorIr: the bounce left T_b of the wrong size");
+    prev = std::vector<float>();
     activePerBounce.push_back(double(active.size()));
     std::vector<uint32_t> keep;
-    std::vector<float> kept;
     for (size_t c = 0; c < active.size(); ++c) {
       const uint32_t k = active[c];
       double eb = 0;
@@ -249,11 +251,13 @@ void bounceMajorIr(const SparseRows& A, uint32_t ch, uint32_t nv, uint32_t cells
           for (uint32_t j = 0; j < width; ++j) t[j] += s[j];
         }
       if (o.adaptive && eb <= o.threshold * total[k]) continue;  // runBake's stop for this chunk
+      // Kept chunks move down in place (slot keep.size() <= c was read already): no second buffer.
+      if (keep.size() != c) std::memmove(next.data() + keep.size() * chunkFloats, nc, chunkFloats * sizeof(float));
       keep.push_back(k);
-      kept.insert(kept.end(), nc, nc + chunkFloats);
     }
+    next.resize(keep.size() * chunkFloats);
     active.swap(keep);
-    prev.swap(kept);
+    prev.swap(next);
   }
   rep.bounceEnergy.resize(size_t(rep.bouncesRun) + 1);
 }
@@ -268,6 +272,18 @@ Bytes packChunks(const std::vector<float>& chunks, const std::vector<uint32_t>& 
     for (size_t r = 0; r < rows; ++r, dst += columns[c]) std::memcpy(dst, src + r * kIrWidth, columns[c] * sizeof(float));
   }
   return out;
+}
+
+size_t packChunksInPlace(std::vector<float>& chunks, const std::vector<uint32_t>& columns, size_t rows) {
+  if (chunks.size() < columns.size() * rows * kIrWidth) fail(PPRT_ERROR_INVALID_ARGUMENT, "packChunksInPlace: too few chunks");
+  float* dst = chunks.data();
+  for (size_t c = 0; c < columns.size(); ++c) {
+    if (columns[c] > uint32_t(kIrWidth)) fail(PPRT_ERROR_INVALID_ARGUMENT, "chunk wider than 64 columns");
+    const float* src = chunks.data() + c * rows * kIrWidth;
+    // dst never passes src (columns <= 64), so rows already packed are never read again.
+    for (size_t r = 0; r < rows; ++r, dst += columns[c]) std::memmove(dst, src + r * kIrWidth, columns[c] * sizeof(float));
+  }
+  return size_t(dst - chunks.data());
 }
 
 std::vector<float> unpackChunks(const Bytes& packed, const std::vector<uint32_t>& columns, size_t rows) {

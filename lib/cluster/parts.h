@@ -61,7 +61,10 @@ void firstBounceChunk(const std::vector<float>& T, uint32_t channels, uint32_t v
 // same per-row energies summed in the same order as runBake, so T (DS in, DS + bounces out) and
 // the report's bounce energies come out identical. activePerBounce: chunks run per bounce.
 // chunks: the running chunks' indices; widths: their widths in cells.
-using BounceFn = std::function<void(int b, const std::vector<uint32_t>& chunks, const std::vector<float>& prev,
+// prev is the callback's to consume (the master packs it in place, broadcasts it and frees it);
+// next arrives empty and must leave with prev's size on entry (zeros where no row of A writes):
+// allocated once prev is gone, the master never holds T, T_{b-1} and T_b at once.
+using BounceFn = std::function<void(int b, const std::vector<uint32_t>& chunks, std::vector<float>& prev,
                                     const std::vector<uint32_t>& widths, std::vector<float>& energy,
                                     std::vector<float>& next)>;
 
@@ -69,6 +72,9 @@ using BounceFn = std::function<void(int b, const std::vector<uint32_t>& chunks, 
 // sending, and back (zeros past them).
 Bytes packChunks(const std::vector<float>& chunks, const std::vector<uint32_t>& columns, size_t rows);
 std::vector<float> unpackChunks(const Bytes& packed, const std::vector<uint32_t>& columns, size_t rows);
+// packChunks into the chunks' own storage (a forward compaction: no second copy); returns the
+// packed float count, the first floats of `chunks`, which packChunks would return as bytes.
+size_t packChunksInPlace(std::vector<float>& chunks, const std::vector<uint32_t>& columns, size_t rows);
 void bounceMajorIr(const SparseRows& A, uint32_t channels, uint32_t vertices, uint32_t cells, const BakeOptions& options,
                    std::vector<float>& T, LevelReport& report, std::vector<double>& activePerBounce, const BounceFn& bounce);
 

@@ -21,6 +21,7 @@ struct ClusterTesting {
   // Test hooks.
   uint64_t shuffleSeed = 0;  // hand tasks out in a seeded random order (0: in order)
   std::string injectFault;   // "rank=2,kind=error|opencl|kill|hang[,level=L][,task=N]"
+  double loadDelayMs = 0;    // sleep before loading the scene (every rank): the clock's origin precedes it
 };
 
 // runCluster with test hooks, tuning or measurement switches set.
