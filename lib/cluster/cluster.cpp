@@ -286,10 +286,13 @@ int runSingleNode(Context& c) {
     TransportFile f = transportFileOf(
         c.scene->positions, c.scene->normals, c.scene->triangles, t->level, t->channels, uint32_t(rep.bouncesRun),
         nlohmann::json{{"cluster_fingerprint", std::to_string(c.fingerprint)}, {"mode", "single"}}.dump());
-    f.transport.resize(t->floatCount());
-    t->read(f.transport.data());
-    writeTransportFile(levelPath(c.opt.output, rep.level), f);
-    if (rep.level == c.opt.maxLevel) writeTransportFile(c.opt.output, f);
+    // Written from the mapped device buffer (as pprt bake's saveTransport): no host copy of T.
+    t->withHostView([&](const float* data) {
+      f.transportView = data;
+      f.transportViewCount = t->floatCount();
+      writeTransportFile(levelPath(c.opt.output, rep.level), f);
+      if (rep.level == c.opt.maxLevel) writeTransportFile(c.opt.output, f);
+    });
     const double now = start + rep.publishedMs;  // ready, as the cluster's times (the file follows)
     const double pub = now;
     c.interval(rep.level, "trace", 0, pub - rep.irMs - rep.dsMs - rep.traceMs, pub - rep.irMs - rep.dsMs);

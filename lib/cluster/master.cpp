@@ -190,7 +190,7 @@ std::shared_ptr<Visibility> Master::trace(int r, const Visibility* parent) {
       },
       [&](size_t i, int, const Header& h, Bytes& p) {
         ByteReader rd(p, "trace result");
-        VisPart part = readPart(rd);
+        VisPart part = readPart(rd, r < R);
         if (part.begin != plan[i].begin || part.end != plan[i].end) fail(PPRT_ERROR_INVALID_ARGUMENT, "wrong range");
         visBytes += double(p.size());
         {

@@ -21,7 +21,9 @@ VisPart extractPart(const Visibility& vis, uint64_t begin, uint64_t end) {
     p.entryCount[i] = uint32_t(vis.rowStart[v + 1] - vis.rowStart[v]);
     p.straddleCount[i] = vis.straddleStart[v + 1] - vis.straddleStart[v];
   }
-  p.entries.assign(vis.entries.begin() + long(vis.rowStart[begin]), vis.entries.begin() + long(vis.rowStart[end]));
+  // A level traced without keepEntries (the last: nothing reuses its rays) has counts, no entries.
+  if (!vis.entries.empty())
+    p.entries.assign(vis.entries.begin() + long(vis.rowStart[begin]), vis.entries.begin() + long(vis.rowStart[end]));
   p.straddleCells.assign(vis.straddleCells.begin() + vis.straddleStart[begin],
                          vis.straddleCells.begin() + vis.straddleStart[end]);
   p.mask.assign(vis.occludedMask.begin() + long(begin * vis.wordsPerRow),
@@ -64,7 +66,7 @@ void writePart(ByteWriter& w, const VisPart& p) {
   w.put(c);
 }
 
-VisPart readPart(ByteReader& r) {
+VisPart readPart(ByteReader& r, bool withEntries) {
   VisPart p;
   p.begin = r.get<uint64_t>();
   p.end = r.get<uint64_t>();
@@ -92,7 +94,8 @@ VisPart readPart(ByteReader& r) {
   uint64_t entries = 0, straddle = 0;
   for (uint32_t c0 : p.entryCount) entries += c0;
   for (uint32_t c0 : p.straddleCount) straddle += c0;
-  bool ok = p.end >= p.begin && p.entryCount.size() == n && p.straddleCount.size() == n && entries == p.entries.size() &&
+  bool ok = p.end >= p.begin && p.entryCount.size() == n && p.straddleCount.size() == n &&
+            (withEntries ? entries == p.entries.size() : p.entries.empty()) &&
             straddle == p.straddleCells.size() && p.mask.size() == n * size_t(p.wordsPerRow) &&
             p.A.rowPtr.size() == p.A.rowVertex.size() + 1 && p.A.cols.size() == p.A.vals.size() &&
             (p.A.rowPtr.empty() || p.A.rowPtr.back() == p.A.cols.size());

@@ -27,7 +27,8 @@ struct VisPart : VisibilityBlock {
 
 VisPart extractPart(const Visibility& vis, uint64_t begin, uint64_t end);
 void writePart(ByteWriter& w, const VisPart& p);
-VisPart readPart(ByteReader& r);
+// withEntries false: a last level's part, whose entries are counted but not sent (keepEntries).
+VisPart readPart(ByteReader& r, bool withEntries = true);
 // Joins parts that tile [0, vertices) into the level's visibility, equal to computeVisibility over
 // all vertices (rows in vertex order). Throws INVALID_OPERATION if they do not tile.
 Visibility assembleVisibility(std::vector<VisPart>& parts, size_t vertices, int level);

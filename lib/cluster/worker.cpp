@@ -159,6 +159,9 @@ private:
       vo.skipHorizon = c_.bake.skipHorizon;
       vo.backFaces = c_.bake.backFaces;
       vo.previous = withParent ? &parent : nullptr;
+      // As runBake: the last level's I entries are counted, not stored (no next level reuses them),
+      // so neither this rank nor the master holds them, and they do not cross the network.
+      vo.keepEntries = level < c_.opt.maxLevel;
       vo.vertexBegin = size_t(begin);
       vo.vertexEnd = size_t(end);
       Visibility vis = computeVisibility(*c_.scene, *bvh_, vo);
