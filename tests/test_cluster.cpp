@@ -344,6 +344,21 @@ TEST_CASE("threads per rank from the node's affinity masks: shared cores divided
   CHECK_THROWS(threadBudget(Masks{{0}}, 1));
 }
 
+TEST_CASE("partitioning with a largest task: tiles the pass, no task above the cap", "[cluster]") {
+  for (uint64_t n : {uint64_t(1), uint64_t(1000), uint64_t(35947)})
+    for (int w : {1, 2, 5}) {
+      PartitionRule rule{2, 64, 64, (n + 15) / 16};
+      std::vector<Range> plan = planTasks(n, w, rule);
+      uint64_t at = 0;
+      for (const Range& r : plan) {
+        REQUIRE(r.begin == at);
+        CHECK(r.size() <= std::max<uint64_t>(64, rule.maxSize / 64 * 64));
+        at = r.end;
+      }
+      CHECK(at == n);
+    }
+}
+
 TEST_CASE("chunks packed in place equal packChunks, and unpack back", "[cluster][parts]") {
   const size_t rows = 37;
   const std::vector<uint32_t> columns{64, 17, 64, 1, 40};

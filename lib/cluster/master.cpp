@@ -272,7 +272,8 @@ std::vector<float> Master::dsPass(size_t idx, const Visibility& vis) {
   PassStat ps;
   ps.name = "ds";
   ps.level = r;
-  PartitionRule rule{c_.opt.taskFactor, c_.opt.taskMin, 64};
+  // At most 1/16 of the vertices per task: a result (its rows of T0) is held beside T0 as it lands.
+  PartitionRule rule{c_.opt.taskFactor, c_.opt.taskMin, 64, (nv_ + 15) / 16};
   std::vector<Range> plan = planTasks(nv_, W_, rule);
   double dsMs = 0;
   runPass(
@@ -303,12 +304,12 @@ std::vector<float> Master::dsPass(size_t idx, const Visibility& vis) {
       },
       [&](size_t i, int, const Header& h, Bytes& p) {
         ByteReader rd(p, "DS result");
-        std::vector<float> rows = rd.getVec<float>();
         const size_t n = plan[i].size();
-        if (rows.size() != size_t(c_.channels) * n * cells) fail(PPRT_ERROR_INVALID_ARGUMENT, "DS rows of the wrong size");
+        // Straight from the payload into T0 (no second copy of the rows).
+        if (rd.get<uint64_t>() != uint64_t(c_.channels) * n * cells || rd.left() != size_t(c_.channels) * n * cells * 4)
+          fail(PPRT_ERROR_INVALID_ARGUMENT, "DS rows of the wrong size");
         for (uint32_t ch = 0; ch < c_.channels; ++ch)
-          std::copy(rows.begin() + long(size_t(ch) * n * cells), rows.begin() + long(size_t(ch + 1) * n * cells),
-                    T0.begin() + long((size_t(ch) * nv_ + plan[i].begin) * cells));
+          rd.take(T0.data() + (size_t(ch) * nv_ + plan[i].begin) * cells, n * cells * sizeof(float));
         {
           std::lock_guard<std::mutex> g(fitLock_);
           fitDs_.add(1, double(n) * cells, h.y);
@@ -361,7 +362,8 @@ std::vector<float> Master::v1Ir(size_t idx, const Visibility& vis, std::vector<f
   }
   const size_t chunkFloats = size_t(ch) * nv_ * kIrWidth;
   const size_t rows = A.rows();
-  PartitionRule rule{c_.opt.taskFactor, std::max<uint64_t>(c_.opt.taskMin, 256), 1};
+  // At most 1/16 of A's rows per task: a result (its rows of T_b) is held beside T and T_b.
+  PartitionRule rule{c_.opt.taskFactor, std::max<uint64_t>(c_.opt.taskMin, 256), 1, (rows + 15) / 16};
   const std::vector<Range> plan = planTasks(rows, W_, rule);
   auto oneBounce = [&](int b, const std::vector<uint32_t>& activeIds, std::vector<float>& prev,
                        const std::vector<uint32_t>& widths, std::vector<float>& energy, std::vector<float>& next) {
@@ -410,21 +412,20 @@ std::vector<float> Master::v1Ir(size_t idx, const Visibility& vis, std::vector<f
           return t;
         },
         [&](size_t i, int, const Header& h, Bytes& p) {
+          // Straight from the payload into energy and T_b (no second copy of the rows).
           ByteReader rd(p, "IR result");
-          std::vector<float> e = rd.getVec<float>(), vals = rd.getVec<float>();
           const size_t r0 = plan[i].begin, n = plan[i].size();
-          if (e.size() != na * ch * n || vals.size() != na * ch * n * kIrWidth)
+          const bool sized = rd.get<uint64_t>() == na * ch * n && rd.left() >= na * ch * n * 4 + 8;
+          if (!sized) fail(PPRT_ERROR_INVALID_ARGUMENT, "IR rows of the wrong size");
+          for (size_t c = 0; c < na; ++c)
+            for (uint32_t cc = 0; cc < ch; ++cc) rd.take(energy.data() + (c * ch + cc) * rows + r0, n * sizeof(float));
+          if (rd.get<uint64_t>() != na * ch * n * kIrWidth || rd.left() != na * ch * n * kIrWidth * 4)
             fail(PPRT_ERROR_INVALID_ARGUMENT, "IR rows of the wrong size");
           for (size_t c = 0; c < na; ++c)
-            for (uint32_t cc = 0; cc < ch; ++cc) {
-              std::copy(e.begin() + long((c * ch + cc) * n), e.begin() + long((c * ch + cc + 1) * n),
-                        energy.begin() + long((c * ch + cc) * rows + r0));
-              for (size_t k = 0; k < n; ++k) {
-                const uint32_t v = A.rowVertex[r0 + k];
-                std::memcpy(next.data() + c * chunkFloats + (size_t(cc) * nv_ + v) * kIrWidth,
-                            vals.data() + ((c * ch + cc) * n + k) * kIrWidth, kIrWidth * sizeof(float));
-              }
-            }
+            for (uint32_t cc = 0; cc < ch; ++cc)
+              for (size_t k = 0; k < n; ++k)
+                rd.take(next.data() + c * chunkFloats + (size_t(cc) * nv_ + A.rowVertex[r0 + k]) * kIrWidth,
+                        kIrWidth * sizeof(float));
           {
             std::lock_guard<std::mutex> g(fitLock_);
             fitIrWorker_.add(double(na), double(A.rowPtr[plan[i].end] - A.rowPtr[plan[i].begin]) * ch * double(na), h.x);

@@ -310,6 +310,11 @@ std::string Master::decide(LevelRun& run, const Visibility& vis) {
   LevelShape s = run.shape;
   fillBounces(s);
   sampleCompression(vis, *lastOrEmpty(lastTransport()));
+  {
+    // Its last use: the previous level's copy is not held through the last level's shading.
+    std::lock_guard<std::mutex> g(pubLock_);
+    lastT_.reset();
+  }
   Costs k = currentCosts();
   run.costs = k;
   run.v1Rest = predictV1(s, k, setup(), 0);

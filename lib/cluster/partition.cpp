@@ -17,6 +17,7 @@ std::vector<Range> planTasks(uint64_t n, int workers, const PartitionRule& rule)
     uint64_t size = uint64_t(std::ceil(double(left) / w));
     size = std::max(size, std::max<uint64_t>(1, rule.minSize));
     size = (size + align - 1) / align * align;
+    if (rule.maxSize > 0) size = std::min(size, std::max(align, rule.maxSize / align * align));
     size = std::min(size, left);
     out.push_back({at, at + size});
     at += size;

@@ -21,6 +21,9 @@ struct PartitionRule {
   double factor = 2.0;
   uint64_t minSize = 64;
   uint64_t align = 64;
+  // Largest task (0: none; rounded down to align, at least align): bounds a result's size, which
+  // the master holds next to the pass's output while it copies it in.
+  uint64_t maxSize = 0;
 };
 
 // The pass's ranges in hand-out order; they tile [0, n) in ascending order.
