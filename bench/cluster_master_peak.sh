@@ -24,7 +24,7 @@ out=${OUT:-$root/docs/bench/cluster_master_peak.txt}
   echo "# bench/cluster_master_peak.sh: master's whole-process peak (VmHWM) vs the final T"
   echo "# bunny (bun_zipper.ply), levels 0..$R, 8 bounces; $(lscpu | sed -n 's/^Model name: *//p' | head -1), $(nproc) CPUs; $(date -u +%F)"
   echo "# binary: $cluster"
-  echo "# run  mode  T_MiB  peak_MiB  peak/T  before_levels_MiB  (peak-before)/T  polled_peak_MiB"
+  echo "# run  mode  T_MiB  peak_MiB  peak/T  before_levels_MiB  (peak-before)/T  polled_peak_MiB   (peak: the larger of the report's and the polled)"
 } > "$work/table"
 bad=0
 for run in "1 auto" "2 v2" "2 v1"; do
@@ -49,7 +49,8 @@ j = json.load(open(sys.argv[1]))
 M = 1 << 20
 polled = int(sys.argv[4]) * 1024
 T = j.get("final_transport_bytes") or j["levels"][-1]["transport_bytes"]
-peak = j.get("peak_rss_bytes") or polled
+# The larger of the report's (VmHWM when the report is written) and the polled one (its whole life).
+peak = max(j.get("peak_rss_bytes") or 0, polled)
 before = j.get("rss_before_levels_bytes", 0)
 print(f"P={sys.argv[2]}  {sys.argv[3]:4s}  {T / M:6.1f}  {peak / M:8.1f}  {peak / T:6.2f}  {before / M:8.1f}  "
       f"{(peak - before) / T if before else float('nan'):6.2f}  {polled / M:8.1f}")

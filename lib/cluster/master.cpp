@@ -230,6 +230,9 @@ std::future<void> Master::shade(int r, const std::shared_ptr<Visibility>& vis) {
         std::lock_guard<std::mutex> g(pubLock_);
         rep = levelRuns_[idx].rep;
       }
+      // As runBake at its last level: the heap freed so far (the trace's parts and payloads, the
+      // previous level's copies) goes back to the system before the largest allocations.
+      if (r == c_.opt.maxLevel) releaseFreedMemory();
       std::shared_ptr<Transport> t = shadeVisibility(dev_, *c_.scene, *vis, bakeOptions(r), c_.channels, rep, {});
       c_.interval(r, "master-ir", 0, s, c_.now());
       // No host copy of the last level: the writer writes it from the mapped device buffer. A level
@@ -256,7 +259,9 @@ std::future<void> Master::shade(int r, const std::shared_ptr<Visibility>& vis) {
       publish(idx, std::move(host), t);
     });
   }
+  if (r == R) releaseFreedMemory();  // see the V2 job
   std::vector<float> T0 = dsPass(idx, *vis);
+  if (r == R) releaseFreedMemory();
   std::vector<float> T = v1Ir(idx, *vis, std::move(T0));
   publish(idx, std::make_shared<const std::vector<float>>(std::move(T)), nullptr);
   std::promise<void> done;
@@ -393,6 +398,7 @@ std::vector<float> Master::v1Ir(size_t idx, const Visibility& vis, std::vector<f
     noteBcast(bs.bcast, b == 1 ? 1 : 2, zlib);
     run.passes.push_back(bs);
     prev = std::vector<float>();
+    if (level == c_.opt.maxLevel) releaseFreedMemory();  // T_{b-1}'s pages back before T_b's
     next.assign(prevFloats, 0.0f);
     // IR pass: row ranges of A on demand.
     const size_t na = widths.size();
