@@ -46,7 +46,9 @@ fi
 for tool in ip tc unshare mpiexec; do
   command -v "$tool" > /dev/null || { echo "netcluster: '$tool' not found" >&2; exit 1; }
 done
-mpiexec --version 2>/dev/null | grep -q HYDRA || { echo "netcluster: mpiexec is not MPICH's hydra" >&2; exit 1; }
+# (Read whole, not piped into grep -q: with pipefail, an early grep exit fails mpiexec on SIGPIPE.)
+version=$(mpiexec --version 2>/dev/null || true)
+grep -q HYDRA <<< "$version" || { echo "netcluster: mpiexec is not MPICH's hydra" >&2; exit 1; }
 
 # Names unique to this run (interface names have at most 15 characters).
 tag=nc$(printf %04x $(($$ % 65536)))
