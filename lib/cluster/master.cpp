@@ -31,6 +31,7 @@ int Master::run() {
     log("resume: every level 0..%d is already there; nothing to do\n", c_.opt.maxLevel);
     removeCheckpoints(c_.opt.output, c_.opt.maxLevel);
   } else {
+    rssBeforeLevels_ = currentRssBytes();
     levels(first, std::move(resumed));
   }
   finish();
@@ -99,9 +100,12 @@ void Master::startCheckpointsLocked(int written) {
     std::shared_future<void> before = ckptWrite_;
     const std::string path = checkpointPath(c_.opt.output, r);
     const uint64_t fingerprint = ckptFingerprint_;
-    ckptWrite_ = std::async(std::launch::async, [before, vis, path, fingerprint] {
+    // Drops the rays and the previous write once done (see publish: std::async keeps its callable).
+    ckptWrite_ = std::async(std::launch::async, [before, vis, path, fingerprint]() mutable {
                    if (before.valid()) before.wait();
+                   before = std::shared_future<void>();
                    writeCheckpoint(path, *vis, fingerprint);
+                   vis.reset();
                  }).share();
   }
 }
@@ -186,7 +190,7 @@ std::shared_ptr<Visibility> Master::trace(int r, const Visibility* parent) {
       },
       [&](size_t i, int, const Header& h, Bytes& p) {
         ByteReader rd(p, "trace result");
-        VisPart part = readPart(rd);
+        VisPart part = readPart(rd, r < R);
         if (part.begin != plan[i].begin || part.end != plan[i].end) fail(PPRT_ERROR_INVALID_ARGUMENT, "wrong range");
         visBytes += double(p.size());
         {
@@ -226,10 +230,18 @@ std::future<void> Master::shade(int r, const std::shared_ptr<Visibility>& vis) {
         std::lock_guard<std::mutex> g(pubLock_);
         rep = levelRuns_[idx].rep;
       }
+      // As runBake at its last level: the heap freed so far (the trace's parts and payloads, the
+      // previous level's copies) goes back to the system before the largest allocations.
+      if (r == c_.opt.maxLevel) releaseFreedMemory();
       std::shared_ptr<Transport> t = shadeVisibility(dev_, *c_.scene, *vis, bakeOptions(r), c_.channels, rep, {});
       c_.interval(r, "master-ir", 0, s, c_.now());
-      std::vector<float> host(t->floatCount());
-      t->read(host.data());
+      // No host copy of the last level: the writer writes it from the mapped device buffer. A level
+      // before it keeps one (a quarter of the next level or less) for the last level's model.
+      std::shared_ptr<std::vector<float>> host;
+      if (r < c_.opt.maxLevel) {
+        host = std::make_shared<std::vector<float>>(t->floatCount());
+        t->read(host->data());
+      }
       {
         std::lock_guard<std::mutex> g(pubLock_);
         LevelRun& L = levelRuns_[idx];
@@ -247,9 +259,11 @@ std::future<void> Master::shade(int r, const std::shared_ptr<Visibility>& vis) {
       publish(idx, std::move(host), t);
     });
   }
+  if (r == R) releaseFreedMemory();  // see the V2 job
   std::vector<float> T0 = dsPass(idx, *vis);
+  if (r == R) releaseFreedMemory();
   std::vector<float> T = v1Ir(idx, *vis, std::move(T0));
-  publish(idx, std::move(T), nullptr);
+  publish(idx, std::make_shared<const std::vector<float>>(std::move(T)), nullptr);
   std::promise<void> done;
   done.set_value();
   return done.get_future();
@@ -263,7 +277,8 @@ std::vector<float> Master::dsPass(size_t idx, const Visibility& vis) {
   PassStat ps;
   ps.name = "ds";
   ps.level = r;
-  PartitionRule rule{c_.opt.taskFactor, c_.opt.taskMin, 64};
+  // At most 1/16 of the vertices per task: a result (its rows of T0) is held beside T0 as it lands.
+  PartitionRule rule{c_.opt.taskFactor, c_.opt.taskMin, 64, (nv_ + 15) / 16};
   std::vector<Range> plan = planTasks(nv_, W_, rule);
   double dsMs = 0;
   runPass(
@@ -294,12 +309,12 @@ std::vector<float> Master::dsPass(size_t idx, const Visibility& vis) {
       },
       [&](size_t i, int, const Header& h, Bytes& p) {
         ByteReader rd(p, "DS result");
-        std::vector<float> rows = rd.getVec<float>();
         const size_t n = plan[i].size();
-        if (rows.size() != size_t(c_.channels) * n * cells) fail(PPRT_ERROR_INVALID_ARGUMENT, "DS rows of the wrong size");
+        // Straight from the payload into T0 (no second copy of the rows).
+        if (rd.get<uint64_t>() != uint64_t(c_.channels) * n * cells || rd.left() != size_t(c_.channels) * n * cells * 4)
+          fail(PPRT_ERROR_INVALID_ARGUMENT, "DS rows of the wrong size");
         for (uint32_t ch = 0; ch < c_.channels; ++ch)
-          std::copy(rows.begin() + long(size_t(ch) * n * cells), rows.begin() + long(size_t(ch + 1) * n * cells),
-                    T0.begin() + long((size_t(ch) * nv_ + plan[i].begin) * cells));
+          rd.take(T0.data() + (size_t(ch) * nv_ + plan[i].begin) * cells, n * cells * sizeof(float));
         {
           std::lock_guard<std::mutex> g(fitLock_);
           fitDs_.add(1, double(n) * cells, h.y);
@@ -344,17 +359,18 @@ std::vector<float> Master::v1Ir(size_t idx, const Visibility& vis, std::vector<f
     ps.name = "bcast A";
     ps.level = level;
     ps.startMs = c_.now();
-    const bool zlib = compressBroadcast(data, 0);
-    ps.bcast = broadcast(level, 0, kBcastA, data, {}, zlib);
+    const bool zlib = compressBroadcast(data.data(), data.size(), 0);
+    ps.bcast = broadcast(level, 0, kBcastA, data.data(), data.size(), {}, zlib);
     ps.endMs = c_.now();
     noteBcast(ps.bcast, 0, zlib);
     run.passes.push_back(ps);
   }
   const size_t chunkFloats = size_t(ch) * nv_ * kIrWidth;
   const size_t rows = A.rows();
-  PartitionRule rule{c_.opt.taskFactor, std::max<uint64_t>(c_.opt.taskMin, 256), 1};
+  // At most 1/16 of A's rows per task: a result (its rows of T_b) is held beside T and T_b.
+  PartitionRule rule{c_.opt.taskFactor, std::max<uint64_t>(c_.opt.taskMin, 256), 1, (rows + 15) / 16};
   const std::vector<Range> plan = planTasks(rows, W_, rule);
-  auto oneBounce = [&](int b, const std::vector<uint32_t>& activeIds, const std::vector<float>& prev,
+  auto oneBounce = [&](int b, const std::vector<uint32_t>& activeIds, std::vector<float>& prev,
                        const std::vector<uint32_t>& widths, std::vector<float>& energy, std::vector<float>& next) {
     // T_{b-1} of the running chunks to every worker, only the columns that carry data: a chunk
     // narrower than 64 cells is zero past its width (levels 0, 1), except runBake's stale columns
@@ -365,18 +381,25 @@ std::vector<float> Master::v1Ir(size_t idx, const Visibility& vis, std::vector<f
     ByteWriter cw;
     cw.putVec(widths);
     cw.putVec(packed);
-    Bytes data = packChunks(prev, packed, size_t(ch) * nv_);
+    // Packed and broadcast in prev's own storage, then freed before T_b is allocated: the master
+    // holds T and one of T_{b-1}, T_b (its peak within 2x the final T; tests/cli_cluster.sh).
+    const size_t prevFloats = prev.size();
+    const size_t packedFloats = packChunksInPlace(prev, packed, size_t(ch) * nv_);
+    const uint8_t* data = reinterpret_cast<const uint8_t*>(prev.data());
+    const size_t dataBytes = packedFloats * sizeof(float);
     PassStat bs;
     bs.name = "bcast T" + std::to_string(b - 1);
     bs.level = level;
     bs.bounce = b;
     bs.startMs = c_.now();
-    const bool zlib = compressBroadcast(data, b == 1 ? 1 : 2);
-    bs.bcast = broadcast(level, b, kBcastT, data, cw.take(), zlib);
+    const bool zlib = compressBroadcast(data, dataBytes, b == 1 ? 1 : 2);
+    bs.bcast = broadcast(level, b, kBcastT, data, dataBytes, cw.take(), zlib);
     bs.endMs = c_.now();
     noteBcast(bs.bcast, b == 1 ? 1 : 2, zlib);
     run.passes.push_back(bs);
-    data = Bytes();
+    prev = std::vector<float>();
+    if (level == c_.opt.maxLevel) releaseFreedMemory();  // T_{b-1}'s pages back before T_b's
+    next.assign(prevFloats, 0.0f);
     // IR pass: row ranges of A on demand.
     const size_t na = widths.size();
     PassStat ip;
@@ -395,21 +418,20 @@ std::vector<float> Master::v1Ir(size_t idx, const Visibility& vis, std::vector<f
           return t;
         },
         [&](size_t i, int, const Header& h, Bytes& p) {
+          // Straight from the payload into energy and T_b (no second copy of the rows).
           ByteReader rd(p, "IR result");
-          std::vector<float> e = rd.getVec<float>(), vals = rd.getVec<float>();
           const size_t r0 = plan[i].begin, n = plan[i].size();
-          if (e.size() != na * ch * n || vals.size() != na * ch * n * kIrWidth)
+          const bool sized = rd.get<uint64_t>() == na * ch * n && rd.left() >= na * ch * n * 4 + 8;
+          if (!sized) fail(PPRT_ERROR_INVALID_ARGUMENT, "IR rows of the wrong size");
+          for (size_t c = 0; c < na; ++c)
+            for (uint32_t cc = 0; cc < ch; ++cc) rd.take(energy.data() + (c * ch + cc) * rows + r0, n * sizeof(float));
+          if (rd.get<uint64_t>() != na * ch * n * kIrWidth || rd.left() != na * ch * n * kIrWidth * 4)
             fail(PPRT_ERROR_INVALID_ARGUMENT, "IR rows of the wrong size");
           for (size_t c = 0; c < na; ++c)
-            for (uint32_t cc = 0; cc < ch; ++cc) {
-              std::copy(e.begin() + long((c * ch + cc) * n), e.begin() + long((c * ch + cc + 1) * n),
-                        energy.begin() + long((c * ch + cc) * rows + r0));
-              for (size_t k = 0; k < n; ++k) {
-                const uint32_t v = A.rowVertex[r0 + k];
-                std::memcpy(next.data() + c * chunkFloats + (size_t(cc) * nv_ + v) * kIrWidth,
-                            vals.data() + ((c * ch + cc) * n + k) * kIrWidth, kIrWidth * sizeof(float));
-              }
-            }
+            for (uint32_t cc = 0; cc < ch; ++cc)
+              for (size_t k = 0; k < n; ++k)
+                rd.take(next.data() + c * chunkFloats + (size_t(cc) * nv_ + A.rowVertex[r0 + k]) * kIrWidth,
+                        kIrWidth * sizeof(float));
           {
             std::lock_guard<std::mutex> g(fitLock_);
             fitIrWorker_.add(double(na), double(A.rowPtr[plan[i].end] - A.rowPtr[plan[i].begin]) * ch * double(na), h.x);
