@@ -110,7 +110,7 @@ int runBake(BakeArgs& a) {
   progress.tty = isatty(2);
   progress.bake = bake.get();
   pprt::check(pprtSetBakeProgressCallback(bake.get(), &Progress::callback, &progress), dev.get());
-  LevelWriter writer{&a, &dev, &env, &progress, {}};
+  LevelWriter writer{&a, &dev, &env, &progress, {}, {}};
   if (a.progressive) pprt::check(pprtSetBakeLevelCallback(bake.get(), &onLevel, &writer), dev.get());
   const Clock::time_point bakeStart = Clock::now();
   pprt::check(pprtCommitBake(bake.get()), dev.get());
