@@ -3,7 +3,8 @@
 // then for each Haar budget compresses and reports the size (stored bytes against the dense floats),
 // the relative RMSE of the relit radiance against the dense relight (||r - r_dense|| / ||r_dense||
 // over every vertex and channel) and the relight time per frame on the OpenCL device (median of
-// --frames runs, light and output on the device, clFinish included) for dense and compact forms.
+// --frames runs, light and output on the device, clFinish included) for dense and compact forms,
+// and the first run's (a compact transport's first relight lists the indices it keeps).
 // Then SH transfer of orders 2..10 (pprt export --sh N; size = channels * vertices * N^2 floats, the
 // grey transport's one channel) relit with each map's SH projection, sum_i t_i l_i: its error against
 // the same dense relight (the band limit's error), and the time of that sum per frame on the host
@@ -55,12 +56,17 @@ double relativeRmse(const std::vector<float>& got, const std::vector<float>& ref
   return n > 0 ? std::sqrt(e / n) : 0.0;
 }
 
-// Median relight time per frame on the device, light and output resident there.
-double relightMs(const Transport& t, const std::vector<float>& light, int frames) {
+// Relight times on the device, light and output resident there: the median per frame, and the
+// first run's (a compact transport's first relight also lists its indices).
+struct RelightTimes {
+  double median, first;
+};
+RelightTimes relightMs(const Transport& t, const std::vector<float>& light, int frames) {
   cl_context ctx = t.device->context();
   ClBuffer l(ctx, CL_MEM_READ_ONLY | CL_MEM_COPY_HOST_PTR, light.size() * sizeof(float), const_cast<float*>(light.data()));
   ClBuffer out(ctx, CL_MEM_WRITE_ONLY, size_t(3) * t.vertices * sizeof(float));
   std::vector<double> ms;
+  double first = 0;
   for (int f = 0; f < frames + 1; ++f) {
     Timer timer;
     relight(t, l.get(), 0, out.get(), 0);
@@ -68,10 +74,11 @@ double relightMs(const Transport& t, const std::vector<float>& light, int frames
       std::lock_guard<std::mutex> g(t.device->lock());
       checkCL(clFinish(t.device->queue()), "clFinish");
     }
-    if (f > 0) ms.push_back(timer.ms());  // the first run builds nothing but warms the caches
+    if (f > 0) ms.push_back(timer.ms());
+    else first = timer.ms();
   }
   std::sort(ms.begin(), ms.end());
-  return ms[ms.size() / 2];
+  return {ms[ms.size() / 2], first};
 }
 
 }  // namespace
@@ -125,7 +132,7 @@ int main(int argc, char** argv) {
     FILE* out = std::fopen(csv.c_str(), "w");
     if (!out) throw std::runtime_error("cannot write " + csv);
     std::fprintf(out, "mesh,vertices,level,cells,form,keep_fraction,kept_per_row,bytes,size_pct,map,rel_rmse_pct,relight_ms,"
-                      "compress_ms,bake_ms\n");
+                      "compress_ms,bake_ms,first_relight_ms\n");
     for (const std::string& meshName : meshes) {
       auto scene = std::make_shared<SceneData>(loadScene(data + "/meshes/" + meshName));
       for (float& a : scene->albedo) a = 0.8f;
@@ -142,33 +149,36 @@ int main(int argc, char** argv) {
           lights.push_back(projectEnvironment(e, level));
           reference.push_back(relightHost(dense, lights.back()));
         }
-        const double denseMs = relightMs(dense, lights[1], frames);
+        const RelightTimes denseTimes = relightMs(dense, lights[1], frames);
+        const double denseMs = denseTimes.median;
         std::printf("\n%s level %d: %u vertices, %u cells, dense %.1f MiB, bake %.0f ms, dense relight %.2f ms\n",
                     meshName.c_str(), level, dense.vertices, dense.cells, dense.bytes() / 1048576.0, bakeMs, denseMs);
-        std::printf("  %-8s %9s %8s %9s  %-28s %9s %10s\n", "keep", "per row", "size %", "MiB", "rel. RMSE % rnl/stp/grace",
-                    "relight", "compress");
+        std::printf("  %-8s %9s %8s %9s  %-28s %9s %10s %10s\n", "keep", "per row", "size %", "MiB",
+                    "rel. RMSE % rnl/stp/grace", "relight", "compress", "1st relight");
         for (size_t m = 0; m < maps.size(); ++m)
-          std::fprintf(out, "%s,%u,%d,%u,dense,1,%u,%zu,100,%s,0,%.3f,0,%.0f\n", meshName.c_str(), dense.vertices, level,
-                       dense.cells, dense.cells, dense.bytes(), maps[m].first.c_str(), denseMs, bakeMs);
+          std::fprintf(out, "%s,%u,%d,%u,dense,1,%u,%zu,100,%s,0,%.3f,0,%.0f,%.3f\n", meshName.c_str(), dense.vertices,
+                       level, dense.cells, dense.cells, dense.bytes(), maps[m].first.c_str(), denseMs, bakeMs,
+                       denseTimes.first);
         for (double f : fractions) {
           Timer ct;
           auto compact = compressTransport(dense, {HaarBudget::Kind::Keep, std::max(1.0, f * dense.cells)});
           const double compressMs = ct.ms();
           const double perRow = double(compact->haar->kept()) / double(compact->haar->rows());
           const double sizePct = 100.0 * double(compact->storedBytes()) / double(dense.bytes());
-          const double ms = relightMs(*compact, lights[1], frames);
+          const RelightTimes times = relightMs(*compact, lights[1], frames);
+          const double ms = times.median;
           std::string errs;
           for (size_t m = 0; m < maps.size(); ++m) {
             const double e = 100.0 * relativeRmse(relightHost(*compact, lights[m]), reference[m]);
             char buf[32];
             std::snprintf(buf, sizeof buf, "%s%.3f", m ? " / " : "", e);
             errs += buf;
-            std::fprintf(out, "%s,%u,%d,%u,haar,%.6f,%.2f,%zu,%.3f,%s,%.4f,%.3f,%.0f,%.0f\n", meshName.c_str(),
+            std::fprintf(out, "%s,%u,%d,%u,haar,%.6f,%.2f,%zu,%.3f,%s,%.4f,%.3f,%.0f,%.0f,%.3f\n", meshName.c_str(),
                          dense.vertices, level, dense.cells, f, perRow, compact->storedBytes(), sizePct,
-                         maps[m].first.c_str(), e, ms, compressMs, bakeMs);
+                         maps[m].first.c_str(), e, ms, compressMs, bakeMs, times.first);
           }
-          std::printf("  %-8.4f %9.1f %8.2f %9.1f  %-28s %7.2f ms %7.0f ms\n", f, perRow, sizePct,
-                      compact->storedBytes() / 1048576.0, errs.c_str(), ms, compressMs);
+          std::printf("  %-8.4f %9.1f %8.2f %9.1f  %-28s %7.2f ms %7.0f ms %8.1f ms\n", f, perRow, sizePct,
+                      compact->storedBytes() / 1048576.0, errs.c_str(), ms, compressMs, times.first);
           std::fflush(stdout);
         }
         std::vector<float> denseFloats(dense.floatCount());
@@ -208,7 +218,7 @@ int main(int argc, char** argv) {
             char buf[32];
             std::snprintf(buf, sizeof buf, "%s%.3f", m ? " / " : "", e);
             errs += buf;
-            std::fprintf(out, "%s,%u,%d,%u,sh%d,0,%d,%zu,%.3f,%s,%.4f,%.3f,%.0f,%.0f\n", meshName.c_str(), dense.vertices,
+            std::fprintf(out, "%s,%u,%d,%u,sh%d,0,%d,%zu,%.3f,%s,%.4f,%.3f,%.0f,%.0f,\n", meshName.c_str(), dense.vertices,
                          level, dense.cells, order, n, bytes, sizePct, maps[m].first.c_str(), e, mapMs, projectMs, bakeMs);
           }
           std::printf("  SH %-5d %9d %8.2f %9.1f  %-28s %7.2f ms %7.0f ms (host sum; projection)\n", order, n, sizePct,

@@ -65,40 +65,38 @@ __kernel void pprt_light_haar(__global const float* light, uint lightOffset, uin
 }
 
 // Relighting from Haar coefficients: one work-item per vertex, a sparse dot product of each row's
-// kept coefficients (mask bits, 16-bit values times the row's scale) with the light's.
-__kernel void pprt_relight_haar(__global const uint* masks, __global const short* values,
-                                __global const ulong* offsets, __global const float* scales, uint vertices,
-                                uint channels, uint words, __global const float4* light, __global float* out,
-                                uint outOffset) {
-  uint v = get_global_id(0);
-  if (v >= vertices) return;
-  float4 result = (float4)(0.0f);
-  for (uint c = 0; c < channels; ++c) {
-    ulong row = (ulong)c * vertices + v;
-    __global const uint* mask = masks + row * words;
-    __global const short* q = values + offsets[row];
-    // Two accumulators, two bits per step: the additions of one do not wait on the other's.
-    float4 acc0 = (float4)(0.0f), acc1 = (float4)(0.0f);
-    for (uint w = 0; w < words; ++w) {
-      uint bits = mask[w];
-      __global const float4* l = light + 32 * w;
-      while (bits) {
-        uint b0 = 31 - clz(bits & (0u - bits));
-        bits &= bits - 1;
-        acc0 += (float)(*q++) * l[b0];
-        if (!bits) break;
-        uint b1 = 31 - clz(bits & (0u - bits));
-        bits &= bits - 1;
-        acc1 += (float)(*q++) * l[b1];
-      }
-    }
-    float4 acc = (acc0 + acc1) * scales[row];
-    if (channels == 1) result = acc;
-    else if (c == 0) result.x = acc.x;
-    else if (c == 1) result.y = acc.y;
-    else result.z = acc.z;
+// kept coefficients (16-bit values times the row's scale) with the light's, at the indices the
+// masks give (listed once per transport, compact/haar_transport.h's haarIndices): a loop of known
+// length per row, which walking the mask bits (a branch per word) is not. Indices of 16 bits up to
+// level 6, 32 above.
+#define PPRT_RELIGHT_HAAR(NAME, INDEX)                                                                              \
+  __kernel void NAME(__global const INDEX* index, __global const short* values, __global const ulong* offsets,     \
+                     __global const float* scales, uint vertices, uint channels, __global const float4* light,     \
+                     __global float* out, uint outOffset) {                                                        \
+    uint v = get_global_id(0);                                                                                     \
+    if (v >= vertices) return;                                                                                     \
+    float4 result = (float4)(0.0f);                                                                                \
+    for (uint c = 0; c < channels; ++c) {                                                                          \
+      ulong row = (ulong)c * vertices + v;                                                                         \
+      ulong k = offsets[row], end = offsets[row + 1];                                                              \
+      /* Four accumulators: the additions of one do not wait on the others'. */                                    \
+      float4 acc0 = (float4)(0.0f), acc1 = (float4)(0.0f), acc2 = (float4)(0.0f), acc3 = (float4)(0.0f);          \
+      for (; k + 4 <= end; k += 4) {                                                                               \
+        acc0 += (float)values[k] * light[index[k]];                                                                \
+        acc1 += (float)values[k + 1] * light[index[k + 1]];                                                        \
+        acc2 += (float)values[k + 2] * light[index[k + 2]];                                                        \
+        acc3 += (float)values[k + 3] * light[index[k + 3]];                                                        \
+      }                                                                                                            \
+      for (; k < end; ++k) acc0 += (float)values[k] * light[index[k]];                                             \
+      float4 acc = ((acc0 + acc1) + (acc2 + acc3)) * scales[row];                                                  \
+      if (channels == 1) result = acc;                                                                             \
+      else if (c == 0) result.x = acc.x;                                                                           \
+      else if (c == 1) result.y = acc.y;                                                                           \
+      else result.z = acc.z;                                                                                       \
+    }                                                                                                              \
+    out[outOffset + 3 * v] = result.x;                                                                             \
+    out[outOffset + 3 * v + 1] = result.y;                                                                         \
+    out[outOffset + 3 * v + 2] = result.z;                                                                         \
   }
-  out[outOffset + 3 * v] = result.x;
-  out[outOffset + 3 * v + 1] = result.y;
-  out[outOffset + 3 * v + 2] = result.z;
-}
+PPRT_RELIGHT_HAAR(pprt_relight_haar, ushort)
+PPRT_RELIGHT_HAAR(pprt_relight_haar_wide, uint)

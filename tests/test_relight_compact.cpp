@@ -112,6 +112,35 @@ TEST_CASE("compact relighting on the device matches the host sum and the dense t
   }
 }
 
+TEST_CASE("compact relighting indexes every level: 16-bit indices up to level 6, 32-bit at level 7", "[compact]") {
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<float> u(-1.0f, 1.0f);
+  for (int level : {0, 1, 6, 7}) {
+    INFO("level " << level);
+    const uint32_t vertices = 3, channels = 3, cells = uint32_t(6) << (2 * level);
+    std::vector<float> dense(size_t(channels) * vertices * cells);
+    for (float& x : dense) x = u(rng);
+    auto haar = std::make_shared<HaarTransport>(
+        compressHaar(dense.data(), vertices, uint32_t(level), channels, {HaarBudget::Kind::Keep, 0.4 * cells}));
+    // The listed indices are the masks' set bits, row after row.
+    const std::vector<uint32_t> index = haarIndices<uint32_t>(*haar);
+    REQUIRE(index.size() == haar->kept());
+    size_t k = 0;
+    for (size_t r = 0; r < haar->rows(); ++r)
+      for (uint32_t j = 0; j < cells; ++j)
+        if (haar->masks[r * haar->wordsPerRow() + j / 32] >> (j % 32) & 1u) REQUIRE(index[k++] == j);
+    if (level == 7) CHECK_THROWS_AS(haarIndices<uint16_t>(*haar), Error);
+    Transport t(pprt_test::engineDevice(), haar);
+    std::vector<float> light(size_t(3) * cells);
+    for (float& x : light) x = u(rng) + 1.0f;
+    const std::vector<float> host = relightHaarReference(*haar, light.data());
+    for (int twice = 0; twice < 2; ++twice) {  // the second relight reuses the index buffer
+      const std::vector<float> got = relightHost(t, light);
+      for (size_t i = 0; i < got.size(); ++i) REQUIRE(got[i] == Approx(host[i]).epsilon(1e-4).margin(1e-4));
+    }
+  }
+}
+
 TEST_CASE("compact transports round-trip through .pprt version 2; dense files stay version 1", "[compact][io]") {
   auto dense = bakedScene(2);
   auto compact = compressTransport(*dense, {HaarBudget::Kind::Error, 0.01});

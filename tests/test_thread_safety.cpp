@@ -570,3 +570,50 @@ TEST_CASE("threads: committing an environment while other threads relight with i
   pprtReleaseScene(scene);
   pprtReleaseDevice(dev);
 }
+
+TEST_CASE("threads: first relights of one compact transport from several threads", "[thread]") {
+  // The first relight of a compact transport lists its indices for the device; threads that race
+  // to it all get the serial answer.
+  PPRTDevice dev = newDevice();
+  PPRTScene scene = sphereOnPlane(dev, 0.7f);
+  PPRTBake bake = committedBake(scene, 2, 1);
+  PPRTTransport dense = nullptr;
+  REQUIRE(pprtExecuteBake(bake, &dense) == PPRT_ERROR_NONE);
+  PPRTEnvironment sky = nullptr;
+  REQUIRE(pprtNewEnvironment(dev, "sky", &sky) == PPRT_ERROR_NONE);
+  REQUIRE(pprtCommitEnvironment(sky) == PPRT_ERROR_NONE);
+  int64_t vertices = 0;
+  REQUIRE(pprtGetTransportInt(dense, "vertices", &vertices) == PPRT_ERROR_NONE);
+  std::vector<float> expected;
+  for (int round = 0; round < 2; ++round) {  // the first round's transport answers serially
+    PPRTTransport compact = nullptr;
+    REQUIRE(pprtCompressTransport(dense, "keep", 20, &compact) == PPRT_ERROR_NONE);
+    if (round == 0) {
+      expected.resize(size_t(3 * vertices));
+      REQUIRE(pprtRelight(compact, sky, expected.data(), expected.size()) == PPRT_ERROR_NONE);
+      pprtReleaseTransport(compact);
+      continue;
+    }
+    std::vector<Outcome> got(4);
+    Gate gate;
+    std::vector<std::thread> threads;
+    for (size_t i = 0; i < got.size(); ++i)
+      threads.emplace_back([&, i] {
+        gate.wait();
+        got[i].values.resize(size_t(3 * vertices));
+        got[i].error = pprtRelight(compact, sky, got[i].values.data(), got[i].values.size());
+      });
+    gate.release();
+    for (auto& th : threads) th.join();
+    for (const Outcome& o : got) {
+      REQUIRE(o.error == PPRT_ERROR_NONE);
+      CHECK(o.values == expected);
+    }
+    pprtReleaseTransport(compact);
+  }
+  pprtReleaseEnvironment(sky);
+  pprtReleaseTransport(dense);
+  pprtReleaseBake(bake);
+  pprtReleaseScene(scene);
+  pprtReleaseDevice(dev);
+}

@@ -215,6 +215,24 @@ std::vector<float> haarLight(const float* lightCells, uint32_t level, uint32_t c
   return planar;
 }
 
+template <typename Index>
+std::vector<Index> haarIndices(const HaarTransport& t) {
+  if (t.cells - 1 > std::numeric_limits<Index>::max())
+    fail(PPRT_ERROR_INVALID_ARGUMENT, std::to_string(t.cells) + " cells do not fit this index type");
+  std::vector<Index> index(t.kept());
+  const uint32_t words = t.wordsPerRow();
+  size_t k = 0;
+  for (size_t w = 0; w < t.masks.size(); ++w)
+    for (uint32_t bits = t.masks[w]; bits; bits &= bits - 1) {
+      if (k == index.size()) fail(PPRT_ERROR_INVALID_ARGUMENT, "the masks keep more coefficients than there are values");
+      index[k++] = Index(32 * (w % words) + uint32_t(__builtin_ctz(bits)));
+    }
+  if (k != index.size()) fail(PPRT_ERROR_INVALID_ARGUMENT, "the masks keep fewer coefficients than there are values");
+  return index;
+}
+template std::vector<uint16_t> haarIndices<uint16_t>(const HaarTransport&);
+template std::vector<uint32_t> haarIndices<uint32_t>(const HaarTransport&);
+
 std::vector<float> relightHaarReference(const HaarTransport& t, const float* lightCells) {
   const std::vector<float> light = haarLight(lightCells, t.level, t.cells);
   std::vector<float> rgb(size_t(3) * t.vertices, 0.0f);

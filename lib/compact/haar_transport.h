@@ -66,6 +66,11 @@ std::string haarTransportProblem(const HaarTransport& t);
 
 // The light's Haar coefficients: [cell][rgb] cell radiance to planar [rgb][cellsPadded], zero padded.
 std::vector<float> haarLight(const float* lightCells, uint32_t level, uint32_t cellsPadded);
+// Every kept coefficient's index, in the order of values (what the masks say, listed for the
+// relight kernel). Index is uint16_t where the cells fit (levels up to 6), else uint32_t.
+template <typename Index>
+std::vector<Index> haarIndices(const HaarTransport& t);
+
 // radiance[3 v + c] on the host, in double (for checking the device kernel).
 std::vector<float> relightHaarReference(const HaarTransport& t, const float* lightCells);
 

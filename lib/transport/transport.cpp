@@ -9,6 +9,10 @@
 
 namespace pprt {
 
+namespace {
+const uint32_t kZeros[4] = {0, 0, 0, 0};  // what an empty buffer holds
+}  // namespace
+
 Transport::Transport(std::shared_ptr<ClDevice> dev, uint32_t v, uint32_t lvl, uint32_t ch)
     : device(std::move(dev)), vertices(v), cells(uint32_t(cellCount(int(lvl)))), level(lvl), channels(ch) {
   cl_int s = CL_SUCCESS;
@@ -28,9 +32,8 @@ Transport::Transport(std::shared_ptr<ClDevice> dev, std::shared_ptr<const HaarTr
   // The host arrays are immutable: the device reads them in place (no copy on a CPU device).
   auto view = [&](const void* data, size_t bytes, const char* what) {
     cl_int s = CL_SUCCESS;
-    static const uint32_t empty[4] = {0, 0, 0, 0};
     cl_mem m = clCreateBuffer(device->context(), CL_MEM_READ_ONLY | CL_MEM_USE_HOST_PTR, bytes ? bytes : 16,
-                              const_cast<void*>(bytes ? data : empty), &s);
+                              const_cast<void*>(bytes ? data : static_cast<const void*>(kZeros)), &s);
     checkCL(s, (std::string("clCreateBuffer (Haar ") + what + ")").c_str());
     return m;
   };
@@ -48,6 +51,7 @@ Transport::Transport(std::shared_ptr<ClDevice> dev, std::shared_ptr<const HaarTr
 
 Transport::~Transport() {
   if (buffer) clReleaseMemObject(buffer);
+  if (haarIndexBuffer) clReleaseMemObject(haarIndexBuffer);
   for (cl_mem m : haarBuffers)
     if (m) clReleaseMemObject(m);
 }
@@ -131,30 +135,35 @@ void relight(const Transport& t, cl_mem light, size_t lightOffsetFloats, cl_mem 
   std::lock_guard<std::mutex> g(dev.lock());
   cl_context ctx = dev.context();
   cl_command_queue q = dev.queue();
-  const uint32_t cellsPadded = uint32_t(roundUp(t.cells, 32));
-  ClBuffer planar(ctx, CL_MEM_READ_WRITE, size_t(3) * cellsPadded * sizeof(float));
   if (t.compact()) {
-    // Mask words cover 32 cells: the light is padded to whole words.
-    const size_t lightCells = size_t(t.haar->wordsPerRow()) * 32;
-    ClBuffer coefficients(ctx, CL_MEM_READ_WRITE, lightCells * 4 * sizeof(float));
-    ClBuffer scratch(ctx, CL_MEM_READ_WRITE, size_t(3) * t.cells * sizeof(float));
-    if (lightCells > t.cells) {
-      const float zero = 0.0f;
-      checkCL(clEnqueueFillBuffer(q, coefficients.get(), &zero, sizeof zero, size_t(t.cells) * 16,
-                                  (lightCells - t.cells) * 16, 0, nullptr, nullptr),
-              "clEnqueueFillBuffer (light padding)");
+    const bool wide = t.cells - 1 > 0xffffu;
+    if (!t.haarIndexBuffer) {
+      auto upload = [&](const auto& index) {
+        cl_int s = CL_SUCCESS;
+        using Index = typename std::decay_t<decltype(index)>::value_type;
+        const void* src = index.empty() ? static_cast<const void*>(kZeros) : index.data();
+        cl_mem m = clCreateBuffer(ctx, CL_MEM_READ_ONLY | CL_MEM_COPY_HOST_PTR,
+                                  std::max<size_t>(index.size() * sizeof(Index), 16), const_cast<void*>(src), &s);
+        checkCL(s, "clCreateBuffer (Haar indices)");
+        return m;
+      };
+      t.haarIndexBuffer = wide ? upload(haarIndices<uint32_t>(*t.haar)) : upload(haarIndices<uint16_t>(*t.haar));
     }
+    ClBuffer coefficients(ctx, CL_MEM_READ_WRITE, size_t(t.cells) * 4 * sizeof(float));
+    ClBuffer scratch(ctx, CL_MEM_READ_WRITE, size_t(3) * t.cells * sizeof(float));
     cl_kernel kl = dev.kernel("pprt_light_haar");
     setKernelArgs(kl, 0, light, uint32_t(lightOffsetFloats), t.level, coefficients.get(), scratch.get());
     size_t gl = 18;
     checkCL(clEnqueueNDRangeKernel(q, kl, 1, nullptr, &gl, nullptr, 0, nullptr, nullptr), "pprt_light_haar");
-    cl_kernel kh = dev.kernel("pprt_relight_haar");
-    setKernelArgs(kh, 0, t.haarBuffers[0], t.haarBuffers[1], t.haarBuffers[2], t.haarBuffers[3], t.vertices, t.channels,
-                  t.haar->wordsPerRow(), coefficients.get(), out, uint32_t(outOffsetFloats));
+    cl_kernel kh = dev.kernel(wide ? "pprt_relight_haar_wide" : "pprt_relight_haar");
+    setKernelArgs(kh, 0, t.haarIndexBuffer, t.haarBuffers[1], t.haarBuffers[2], t.haarBuffers[3], t.vertices,
+                  t.channels, coefficients.get(), out, uint32_t(outOffsetFloats));
     size_t gr = roundUp(std::max<uint32_t>(t.vertices, 1), kRowGroup), lr = kRowGroup;
     checkCL(clEnqueueNDRangeKernel(q, kh, 1, nullptr, &gr, &lr, 0, nullptr, nullptr), "pprt_relight_haar");
     return;
   }
+  const uint32_t cellsPadded = uint32_t(roundUp(t.cells, 32));
+  ClBuffer planar(ctx, CL_MEM_READ_WRITE, size_t(3) * cellsPadded * sizeof(float));
   cl_kernel kp = dev.kernel("pprt_light_planar");
   setKernelArgs(kp, 0, light, uint32_t(lightOffsetFloats), t.cells, planar.get(), cellsPadded);
   size_t gp = roundUp(cellsPadded, kRowGroup), lp = kRowGroup;

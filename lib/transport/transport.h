@@ -30,6 +30,9 @@ public:
   // Compact: the coefficients, and device views of their arrays (masks, values, offsets, scales).
   std::shared_ptr<const HaarTransport> haar;
   cl_mem haarBuffers[4] = {nullptr, nullptr, nullptr, nullptr};
+  // Compact: each kept coefficient's index (haarIndices), made by the first relight under the
+  // device lock and kept for the next (2 or 4 bytes per kept coefficient; a bake never makes it).
+  mutable cl_mem haarIndexBuffer = nullptr;
   uint32_t vertices = 0, cells = 0, level = 0, channels = 1, bounces = 0;
   std::vector<float> positions, normals;
   std::vector<uint32_t> triangles;
