@@ -234,4 +234,9 @@ TEST_CASE("compressing 64 cells at a time gives compressHaar's transport bit for
   std::vector<float> zeros(10 * 64, 0.0f);
   CHECK_THROWS_WITH(early.collect(0, zeros.data()), Catch::Contains("collect before every chunk was observed"));
   CHECK_THROWS_WITH(HaarChunkCompressor(10, 2, 1, {HaarBudget::Kind::Keep, 4}), Catch::Contains("level 3 or more"));
+  // A bad value in a worker thread's rows comes back as the error, not a terminate.
+  HaarChunkCompressor big(4000, 3, 1, {HaarBudget::Kind::Keep, 4});
+  std::vector<float> rows(4000 * 64, 1.0f);
+  rows[3999 * 64 + 5] = std::nanf("");
+  CHECK_THROWS_WITH(big.observe(0, rows.data()), Catch::Contains("row 3999 is not finite"));
 }

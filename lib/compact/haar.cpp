@@ -4,20 +4,14 @@
 
 namespace pprt {
 
-// Each step maps the four children (a, b, c, d) of a node, in Morton order (u bit low), to
-// (a+b+c+d, a-b+c-d, a+b-c-d, a-b-c+d) / 2: an orthonormal 4x4 matrix that is its own inverse.
+// Forward: haarStep level by level. Inverse: the same matrix (its own inverse) from the coarsest level.
 void haarForwardFace(const float* values, int level, float* out, float* scratch) {
   const uint32_t n = 1u << (2 * level);
   std::memcpy(scratch, values, n * sizeof(float));
   for (int l = level - 1; l >= 0; --l) {
     const uint32_t nodes = 1u << (2 * l);
-    for (uint32_t m = 0; m < nodes; ++m) {
-      const float a = scratch[4 * m], b = scratch[4 * m + 1], c = scratch[4 * m + 2], d = scratch[4 * m + 3];
-      out[nodes + 3 * m] = 0.5f * ((a - b) + (c - d));
-      out[nodes + 3 * m + 1] = 0.5f * ((a + b) - (c + d));
-      out[nodes + 3 * m + 2] = 0.5f * ((a - b) - (c - d));
-      scratch[m] = 0.5f * ((a + b) + (c + d));  // m < 4m: not yet read values are never overwritten
-    }
+    for (uint32_t m = 0; m < nodes; ++m)  // m < 4m: values not yet read are never overwritten
+      scratch[m] = haarStep(scratch[4 * m], scratch[4 * m + 1], scratch[4 * m + 2], scratch[4 * m + 3], out + nodes + 3 * m);
   }
   out[0] = scratch[0];
 }

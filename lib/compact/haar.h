@@ -18,6 +18,16 @@ inline int haarCoefficientLevel(uint32_t k) {
   return l;
 }
 
+// One step of the forward transform: a node's four children (a, b, c, d) in Morton order (u bit
+// low) to its details across u, across v and along the diagonal (details[0..2]); returns its
+// scaling value. The orthonormal 4x4 matrix (a+b+c+d, a-b+c-d, a+b-c-d, a-b-c+d) / 2, its own inverse.
+inline float haarStep(float a, float b, float c, float d, float* details) {
+  details[0] = 0.5f * ((a - b) + (c - d));
+  details[1] = 0.5f * ((a + b) - (c + d));
+  details[2] = 0.5f * ((a - b) - (c - d));
+  return 0.5f * ((a + b) + (c + d));
+}
+
 // One face: values (4^level, Morton order) to coefficients; scratch holds 4^level floats.
 void haarForwardFace(const float* values, int level, float* coefficients, float* scratch);
 void haarInverseFace(const float* coefficients, int level, float* values, float* scratch);

@@ -5,45 +5,22 @@
 #include <thread>
 
 #include "compact/haar.h"
+#include "compact/row_ranges.h"
 #include "core/common.h"
 
 namespace pprt {
 
 namespace {
 
-template <class F>
-void forRows(size_t rows, F f) {
-  const size_t threads = std::max<size_t>(1, std::min<size_t>(std::thread::hardware_concurrency(), (rows + 1023) / 1024));
-  if (threads == 1) return f(size_t(0), rows, size_t(0));
-  std::vector<std::thread> pool;
-  for (size_t k = 0; k < threads; ++k) pool.emplace_back([&, k] { f(rows * k / threads, rows * (k + 1) / threads, k); });
-  for (auto& t : pool) t.join();
-}
-
 // The 63 details of a 64-cell node, in global index order: level r-3 (3), r-2 (4 nodes x 3),
-// r-1 (16 x 3); each as compact/haar.h's haarForwardFace computes it (same operations, same bits).
+// r-1 (16 x 3); by haarStep, as haarForwardFace computes them (same operations, same bits).
 // Returns the node's scaling coefficient.
 float chunkForward(const float* v, float* details) {
   float s16[16], s4[4];
-  for (int i = 0; i < 16; ++i) {
-    const float a = v[4 * i], b = v[4 * i + 1], c = v[4 * i + 2], d = v[4 * i + 3];
-    details[15 + 3 * i] = 0.5f * ((a - b) + (c - d));
-    details[15 + 3 * i + 1] = 0.5f * ((a + b) - (c + d));
-    details[15 + 3 * i + 2] = 0.5f * ((a - b) - (c - d));
-    s16[i] = 0.5f * ((a + b) + (c + d));
-  }
-  for (int i = 0; i < 4; ++i) {
-    const float a = s16[4 * i], b = s16[4 * i + 1], c = s16[4 * i + 2], d = s16[4 * i + 3];
-    details[3 + 3 * i] = 0.5f * ((a - b) + (c - d));
-    details[3 + 3 * i + 1] = 0.5f * ((a + b) - (c + d));
-    details[3 + 3 * i + 2] = 0.5f * ((a - b) - (c - d));
-    s4[i] = 0.5f * ((a + b) + (c + d));
-  }
-  const float a = s4[0], b = s4[1], c = s4[2], d = s4[3];
-  details[0] = 0.5f * ((a - b) + (c - d));
-  details[1] = 0.5f * ((a + b) - (c + d));
-  details[2] = 0.5f * ((a - b) - (c - d));
-  return 0.5f * ((a + b) + (c + d));
+  for (int i = 0; i < 16; ++i) s16[i] = haarStep(v[4 * i], v[4 * i + 1], v[4 * i + 2], v[4 * i + 3], details + 15 + 3 * i);
+  for (int i = 0; i < 4; ++i)
+    s4[i] = haarStep(s16[4 * i], s16[4 * i + 1], s16[4 * i + 2], s16[4 * i + 3], details + 3 + 3 * i);
+  return haarStep(s4[0], s4[1], s4[2], s4[3], details);
 }
 
 // The global (row) index of detail k (0..62, chunkForward's order) of the chunk at node m0 of face f.
@@ -78,7 +55,7 @@ HaarChunkCompressor::HaarChunkCompressor(uint32_t vertices, uint32_t level, uint
 void HaarChunkCompressor::transformChunk(uint32_t start, const float* rows) {
   if (start % kChunkCells != 0 || start >= cells_) fail(PPRT_ERROR_INVALID_ARGUMENT, "bad chunk start " + std::to_string(start));
   const uint32_t chunk = start / kChunkCells;
-  forRows(rows_, [&](size_t begin, size_t end, size_t) {
+  forRowRanges(rows_, 1024, [&](size_t begin, size_t end, size_t) {
     for (size_t r = begin; r < end; ++r) {
       const float s = chunkForward(rows + r * kChunkCells, details_.data() + r * 63);
       chunkScale_[r * chunks() + chunk] = s;
@@ -92,7 +69,7 @@ void HaarChunkCompressor::observe(uint32_t start, const float* rows) {
   const size_t threads = std::max<size_t>(1, std::thread::hardware_concurrency());
   std::vector<std::vector<uint64_t>> counts(threads, std::vector<uint64_t>(kHaarBins, 0));
   std::vector<std::vector<double>> energies(threads, std::vector<double>(kHaarBins, 0.0));
-  forRows(rows_, [&](size_t begin, size_t end, size_t k) {
+  forRowRanges(rows_, 1024, [&](size_t begin, size_t end, size_t k) {
     for (size_t r = begin; r < end; ++r) {
       float largest = rowMax_[r];
       for (int i = 0; i < 63; ++i) {
@@ -152,7 +129,7 @@ void HaarChunkCompressor::collect(uint32_t start, const float* rows) {
   std::vector<uint32_t> kept(rows_ + 1, 0);
   uint32_t index[63];
   for (uint32_t k = 0; k < 63; ++k) index[k] = detailIndex(k, face, m0, int(level_));
-  forRows(rows_, [&](size_t begin, size_t end, size_t) {
+  forRowRanges(rows_, 1024, [&](size_t begin, size_t end, size_t) {
     for (size_t r = begin; r < end; ++r) {
       uint32_t n = 0;
       for (uint32_t k = 0; k < 63; ++k) {
@@ -169,7 +146,7 @@ void HaarChunkCompressor::collect(uint32_t start, const float* rows) {
   for (size_t r = 0; r < rows_; ++r) kept[r + 1] += kept[r];
   std::vector<int16_t>& values = chunkValues_[chunk];
   values.assign(kept[rows_], 0);
-  forRows(rows_, [&](size_t begin, size_t end, size_t) {
+  forRowRanges(rows_, 1024, [&](size_t begin, size_t end, size_t) {
     for (size_t r = begin; r < end; ++r) {
       int16_t* out = values.data() + kept[r];
       for (uint32_t k = 0; k < 63; ++k) {

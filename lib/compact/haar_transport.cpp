@@ -10,31 +10,12 @@
 #include <thread>
 
 #include "compact/haar.h"
+#include "compact/row_ranges.h"
 #include "core/common.h"
 
 namespace pprt {
 
 namespace {
-
-// Rows split into contiguous ranges, one per hardware thread; f(begin, end, thread).
-template <class F>
-void forRowRanges(size_t rows, F f) {
-  const size_t threads = std::max<size_t>(1, std::min<size_t>(std::thread::hardware_concurrency(), (rows + 255) / 256));
-  std::vector<std::thread> pool;
-  std::exception_ptr error;
-  std::mutex lock;
-  for (size_t k = 0; k < threads; ++k)
-    pool.emplace_back([&, k] {
-      try {
-        f(rows * k / threads, rows * (k + 1) / threads, k);
-      } catch (...) {
-        std::lock_guard<std::mutex> g(lock);
-        if (!error) error = std::current_exception();
-      }
-    });
-  for (auto& t : pool) t.join();
-  if (error) std::rethrow_exception(error);
-}
 
 // Magnitudes are binned by their float bits' top 16 (sign dropped): 2^7 bins per octave, monotone
 // in |c|, so a threshold found on bins is a threshold on magnitudes.
@@ -104,7 +85,7 @@ HaarTransport compressHaar(const float* dense, uint32_t vertices, uint32_t level
   const size_t threads = std::max<size_t>(1, std::thread::hardware_concurrency());
   std::vector<std::vector<uint64_t>> counts(threads, std::vector<uint64_t>(kBins, 0));
   std::vector<std::vector<double>> energy(threads, std::vector<double>(kBins, 0.0));
-  forRowRanges(rows, [&](size_t begin, size_t end, size_t k) {
+  forRowRanges(rows, 256, [&](size_t begin, size_t end, size_t k) {
     std::vector<float> coeff(cells), scratch(faceCells);
     for (size_t r = begin; r < end; ++r) {
       haarForwardRow(dense + r * cells, int(level), coeff.data(), scratch.data());
@@ -129,7 +110,7 @@ HaarTransport compressHaar(const float* dense, uint32_t vertices, uint32_t level
 
   // Pass 2: per row, how many lie above the boundary bin and in it; then who keeps what.
   std::vector<uint32_t> above(rows, 0), inBoundary(rows, 0);
-  forRowRanges(rows, [&](size_t begin, size_t end, size_t) {
+  forRowRanges(rows, 256, [&](size_t begin, size_t end, size_t) {
     std::vector<float> coeff(cells), scratch(faceCells);
     for (size_t r = begin; r < end; ++r) {
       haarForwardRow(dense + r * cells, int(level), coeff.data(), scratch.data());
@@ -152,7 +133,7 @@ HaarTransport compressHaar(const float* dense, uint32_t vertices, uint32_t level
   t.masks.assign(rows * words, 0);
   t.scales.assign(rows, 0.0f);
   t.values.assign(t.offsets[rows], 0);
-  forRowRanges(rows, [&](size_t begin, size_t end, size_t) {
+  forRowRanges(rows, 256, [&](size_t begin, size_t end, size_t) {
     std::vector<float> coeff(cells), scratch(faceCells);
     for (size_t r = begin; r < end; ++r) {
       haarForwardRow(dense + r * cells, int(level), coeff.data(), scratch.data());
