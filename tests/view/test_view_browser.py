@@ -245,6 +245,23 @@ def test_page_refines_relights_and_splits(server, browser):
     assert page_errors(d) == []
 
 
+def frame_ms(d, draw=True, frames=40):
+    """Median interval between animation frames, each drawing the scene (draw) or nothing: what one
+    frame costs this browser, as it draws them back to back."""
+    return d.execute_async_script("""
+      const done = arguments[arguments.length - 1], draw = arguments[0], n = arguments[1], t = [];
+      function f(now) {
+        t.push(now);
+        if (draw) window.dispatchEvent(new Event('resize'));
+        if (t.length < n) requestAnimationFrame(f);
+        else {
+          const dt = t.slice(1).map((x, i) => x - t[i]).sort((a, b) => a - b);
+          done(dt[Math.floor(dt.length / 2)]);
+        }
+      }
+      requestAnimationFrame(f);""", draw, frames)
+
+
 def test_relight_latency(server, browser):
     """>= 20 rotations, each timed from its input event to the frame after its colours arrived."""
     d, url = browser, server["url"]
@@ -263,11 +280,22 @@ def test_relight_latency(server, browser):
     srv = js(d, "return window.pprtView.serverMs")
     parts = js(d, "return window.pprtView.breakdown")
     assert len(lat) >= 20 and all(x > 0 for x in lat)
+    assert all(p["fetch"] <= p["draw"] <= p["rasterised"] <= p["total"] for p in parts), parts
+    # What one frame costs here, drawn back to back: as shown, without the environment behind the
+    # mesh, and drawing nothing.
+    full = frame_ms(d)
+    set_control(d, "background", "off", "change")
+    no_background = frame_ms(d)
+    set_control(d, "background", "background", "change")
+    idle = frame_ms(d, draw=False)
     med = statistics.median
     report = (f"relight latency, median of {len(lat)} rotations: input to screen {med(lat):.1f} ms "
               f"(min {min(lat):.1f}, max {max(lat):.1f}); of it: input to colours received "
               f"{med([p['fetch'] for p in parts]):.1f} ms, of which the server's relight {med(srv):.1f} ms; "
-              f"to the start of the frame drawing them {med([p['draw'] for p in parts]):.1f} ms")
+              f"to the start of the frame drawing them {med([p['draw'] for p in parts]):.1f} ms; "
+              f"to the GPU having drawn them {med([p['rasterised'] for p in parts]):.1f} ms. "
+              f"Frames drawn back to back: {full:.1f} ms each ({no_background:.1f} without the environment "
+              f"behind the mesh; {idle:.1f} drawing nothing)")
     print(report)
     if os.environ.get("PPRT_VIEW_LATENCY"):
         with open(os.environ["PPRT_VIEW_LATENCY"], "a") as f:

@@ -8,7 +8,8 @@
     latencies: [], // ms from an input event to the frame after its new colours were uploaded
     serverMs: [], // the server's relight time for each of those inputs (X-PPRT-Relight-Ms)
     // per input: ms from the input to the response's colours (fetch), to the start of the frame
-    // drawing them (draw) and to the frame after it (total = latencies)
+    // drawing them (draw), to the GPU having drawn them (rasterised) and to the frame after it
+    // (total = latencies)
     breakdown: [],
     state: null,
     shownLevel: -1, // level drawn (left half in split view)
@@ -231,23 +232,49 @@
     $('exposure').dispatchEvent(new Event('input'));
   }
 
-  // ---- drawing: on demand; the frame after an upload closes that input's latency ----
-  let renderQueued = false;
+  // ---- drawing: on demand. A frame that draws new colours waits for the GPU to finish them (a
+  // one-pixel read) and the next animation frame closes that input's latency; that frame draws
+  // nothing unless asked, so it does not hold back the next input's colours. ----
+  let frameQueued = false, drawQueued = false;
   const drawn = [];
-  function requestRender() {
-    if (renderQueued) return;
-    renderQueued = true;
+  const pixel = new Uint8Array(4);
+  function queueFrame() {
+    if (frameQueued) return;
+    frameQueued = true;
     requestAnimationFrame(frame);
   }
+  function requestRender() {
+    drawQueued = true;
+    queueFrame();
+  }
   function frame() {
-    renderQueued = false;
+    frameQueued = false;
     const now = performance.now();
     while (drawn.length) {
       const d = drawn.shift();
       pv.latencies.push(now - d.t0);
       pv.serverMs.push(d.ms);
-      pv.breakdown.push({ fetch: d.fetch, draw: d.draw, total: now - d.t0 });
+      pv.breakdown.push({ fetch: d.fetch, draw: d.draw, rasterised: d.rasterised, total: now - d.t0 });
     }
+    if (drawQueued) {
+      drawQueued = false;
+      draw();
+      if (uploaded.length) {
+        const gl = renderer.getContext();
+        gl.readPixels(0, 0, 1, 1, gl.RGBA, gl.UNSIGNED_BYTE, pixel);
+        const done = performance.now();
+        while (uploaded.length) {
+          const u = uploaded.shift();
+          u.draw = now - u.t0;
+          u.rasterised = done - u.t0;
+          drawn.push(u);
+        }
+        queueFrame(); // the next frame: these colours are on screen
+      }
+    }
+    $('latency').textContent = latencyText();
+  }
+  function draw() {
     const w = canvas.clientWidth, h = canvas.clientHeight;
     if (canvas.width !== w || canvas.height !== h) renderer.setSize(w, h, false);
     camera.aspect = w / Math.max(1, h);
@@ -279,15 +306,6 @@
     }
     renderer.setScissorTest(false);
     pv.frames++;
-    if (uploaded.length) {
-      while (uploaded.length) {
-        const u = uploaded.shift();
-        u.draw = now - u.t0;
-        drawn.push(u);
-      }
-      requestRender(); // the next frame: these colours are on screen
-    }
-    $('latency').textContent = latencyText();
   }
   function latencyText() {
     const n = pv.latencies.length;
