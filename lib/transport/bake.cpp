@@ -416,9 +416,10 @@ std::shared_ptr<Transport> shadeCompact(const std::shared_ptr<ClDevice>& dev, co
     std::lock_guard<std::mutex> g(dev->lock());
     direct.reset(new DirectPass(*dev, scene, vis, channels));
   }
-  double dsMs = 0;
+  double dsMs = 0, irMs = 0;
   // Two passes over the chunks (the compressor's threshold needs every magnitude before it keeps
-  // any): DS and IR run twice; the second pass's report is the first's, so it is discarded.
+  // any): DS and IR run twice; the second pass's report is the first's, so it is discarded but for
+  // its time.
   for (int pass = 0; pass < 2; ++pass) {
     ChunkHooks hooks;
     hooks.before = [&](uint32_t start, uint32_t w) {
@@ -452,8 +453,10 @@ std::shared_ptr<Transport> shadeCompact(const std::shared_ptr<ClDevice>& dev, co
       };
     runInterreflections(dev, scene, vis.A, vis.level, o, channels, cells, pass > 0, pass == 0 ? rep : scratch, passCb,
                         reuse, hooks);
+    irMs += pass == 0 ? rep.irMs : scratch.irMs;
   }
   rep.dsMs = dsMs;
+  rep.irMs = irMs - dsMs;  // both passes' IR and compression; DS ran inside IR's timer
   std::shared_ptr<const HaarTransport> haar = std::make_shared<HaarTransport>(compressor.finish());
   auto t = std::make_shared<Transport>(dev, haar);
   t->positions = scene.positions;
