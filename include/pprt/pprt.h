@@ -265,7 +265,9 @@ PPRT_API PPRTError pprtGetTransportTriangles(PPRTTransport transport, uint32_t* 
  * kept coefficients. budget "keep": value is the mean number of coefficients kept per vertex and
  * channel (1..cells); "error": value is the relative L2 error of the coefficients allowed,
  * ||T - T'|| / ||T||, in (0, 1). *compact receives a new transport (one reference) with the same
- * geometry and device; relighting, saving, reading and the getters take it as a dense one. */
+ * geometry and device; relighting, saving, reading and the getters take it as a dense one. Its
+ * first relight also lists the index of every kept coefficient on the device for the kernel (2
+ * bytes each, 4 above level 6; not counted in "bytes"), kept until the transport is released. */
 PPRT_API PPRTError pprtCompressTransport(PPRTTransport transport, const char* budget, double value,
                                          PPRTTransport* compact);
 
